@@ -1,0 +1,214 @@
+"""Surround-view self-supervised depth dataset on mmdet3d's NuScenesDataset."""
+import os.path as osp
+from typing import Callable, List, Optional, Sequence, Union
+
+from mmdet3d.datasets import NuScenesDataset
+from mmdet3d.registry import DATASETS
+from mmengine.fileio import exists, load
+
+from .converters import ADJACENT_KEYS, CAM_NAMES, INFO_FORMAT, INFO_VERSION
+
+MISSING_ADJACENT = ('error', 'drop', 'repeat')
+
+
+@DATASETS.register_module()
+class SurroundDepthDataset(NuScenesDataset):
+    """Keyframes of N cameras x T frames from a BEVScope info file.
+
+    Reads the info files of ``tools/create_data.py``. Each item keeps
+    mmdet3d's nuScenes fields (``images``, ``lidar_points``, ``ann_info`` /
+    ``eval_ann_info`` with the 3D boxes, so detection can train from the
+    same dataset) with ``images`` restricted to ``cam_names`` in that order,
+    plus ``cam_names``, ``frame_ids``, ``scene_token``, ``frame_idx``,
+    ``object_speeds`` and, for evaluation splits, ``sparse_depth_path``.
+    Every path is absolute after parsing.
+
+    The info file is checked when the dataset is built: its format and
+    version, the nuScenes version (against ``metainfo['version']`` when
+    given), that it has every camera of ``cam_names`` and, for every sample,
+    the previous / next frame that ``frame_ids`` asks for. An empty split is
+    an error.
+
+    Args:
+        data_root (str): Dataset root; image and LiDAR paths of the info
+            file are relative to it (through ``data_prefix``).
+        ann_file (str): Info file, relative to ``data_root`` or absolute.
+            Sparse depth paths inside it are relative to its directory.
+        pipeline (list[dict | Callable], optional): Transforms. Defaults to
+            None (none).
+        cam_names (Sequence[str], optional): Cameras, in the order of the
+            N axis. Defaults to None (nuScenes' six, in nuScenes' order).
+        frame_ids (Sequence[int]): Frames of the T axis relative to the
+            keyframe; the first must be 0 (the target), the others -1
+            (previous) or 1 (next). Defaults to (0, -1, 1).
+        missing_adjacent (str): What to do with a sample that lacks a
+            requested neighbour: ``'error'``, ``'drop'`` the sample, or
+            ``'repeat'`` the target frame in its place (zero motion).
+            Defaults to 'error'.
+        modality (dict, optional): Defaults to cameras only.
+        data_prefix (dict, optional): Path prefixes of mmdet3d (``img``, a
+            camera name, ``pts``). Defaults to None (all ``''``: the paths
+            in the info file are relative to ``data_root``).
+        filter_empty_gt (bool): Defaults to False (self-supervision needs
+            no boxes).
+        **kwargs: Passed to ``NuScenesDataset``.
+    """
+    METAINFO = {
+        k: v
+        for k, v in NuScenesDataset.METAINFO.items() if k != 'version'
+    }
+
+    def __init__(self,
+                 data_root: str,
+                 ann_file: str,
+                 pipeline: Optional[List[Union[dict, Callable]]] = None,
+                 cam_names: Optional[Sequence[str]] = None,
+                 frame_ids: Sequence[int] = (0, -1, 1),
+                 missing_adjacent: str = 'error',
+                 modality: Optional[dict] = None,
+                 data_prefix: Optional[dict] = None,
+                 filter_empty_gt: bool = False,
+                 **kwargs) -> None:
+        self.cam_names = list(CAM_NAMES if cam_names is None else cam_names)
+        self.frame_ids = [int(f) for f in frame_ids]
+        if not self.cam_names or len(set(self.cam_names)) != len(
+                self.cam_names):
+            raise ValueError(f'cam_names must be distinct camera names, got '
+                             f'{self.cam_names}')
+        if (not self.frame_ids or self.frame_ids[0] != 0
+                or len(set(self.frame_ids)) != len(self.frame_ids)
+                or not set(self.frame_ids[1:]) <= set(ADJACENT_KEYS)):
+            raise ValueError(
+                f'frame_ids must start with 0 (the target frame) followed by '
+                f'distinct ids from {sorted(ADJACENT_KEYS)}, got '
+                f'{self.frame_ids}')
+        if missing_adjacent not in MISSING_ADJACENT:
+            raise ValueError(f'missing_adjacent must be one of '
+                             f'{MISSING_ADJACENT}, got "{missing_adjacent}"')
+        self.missing_adjacent = missing_adjacent
+        super().__init__(
+            data_root=data_root,
+            ann_file=ann_file,
+            pipeline=pipeline or [],
+            modality=modality or dict(use_camera=True, use_lidar=False),
+            data_prefix=data_prefix or dict(img='', pts='', sweeps=''),
+            filter_empty_gt=filter_empty_gt,
+            **kwargs)
+
+    def _check_metainfo(self, annotations: dict) -> None:
+        """Raise unless the info file is a BEVScope info file that fits."""
+        if not isinstance(annotations, dict) or not {'metainfo', 'data_list'
+                                                     } <= set(annotations):
+            raise ValueError(f'{self.ann_file} is not an info file with '
+                             f'"metainfo" and "data_list"')
+        meta = annotations['metainfo']
+        fmt = (meta.get('info_format'), meta.get('info_version'))
+        if fmt != (INFO_FORMAT, INFO_VERSION):
+            raise ValueError(
+                f'{self.ann_file} has info_format/info_version {fmt[0]}/'
+                f'{fmt[1]}, expected {INFO_FORMAT}/{INFO_VERSION} (an info '
+                f'file of another tool or version); regenerate it with '
+                f'tools/create_data.py')
+        want = self._metainfo.get('version')
+        if want is not None and want != meta.get('version'):
+            raise ValueError(f'{self.ann_file} was made from nuScenes '
+                             f'{meta.get("version")}, but the dataset '
+                             f'metainfo asks for version {want}')
+        unknown = [c for c in self.cam_names if c not in meta['cam_names']]
+        if unknown:
+            raise KeyError(f'camera(s) {unknown} not in {self.ann_file}, '
+                           f'which has {meta["cam_names"]}')
+
+    def _check_adjacent(self, info: dict) -> bool:
+        """Whether a sample has every requested frame; may fill repeats.
+
+        Raises:
+            KeyError: A camera of ``cam_names`` is missing from the sample.
+            ValueError: A neighbour is missing and ``missing_adjacent`` is
+                ``'error'``.
+        """
+        for cam in self.cam_names:
+            if cam not in info['images']:
+                raise KeyError(f'sample {info["token"]} in {self.ann_file} '
+                               f'has no camera {cam}')
+            img = info['images'][cam]
+            for fid in self.frame_ids[1:]:
+                key = ADJACENT_KEYS[fid]
+                if img.get(key) is not None:
+                    continue
+                if self.missing_adjacent == 'drop':
+                    return False
+                if self.missing_adjacent == 'error':
+                    raise ValueError(
+                        f'sample {info["token"]} in {self.ann_file}: camera '
+                        f'{cam} has no "{key}" frame for frame id {fid}; use '
+                        f'frame_ids without {fid}, missing_adjacent="drop" '
+                        f'or "repeat", or an info file whose split drops '
+                        f'unpaired frames')
+                img[key] = {
+                    k: v
+                    for k, v in img.items() if k not in ADJACENT_KEYS.values()
+                }
+        return True
+
+    def load_data_list(self) -> List[dict]:
+        """Load, check and parse the info file.
+
+        Returns:
+            list[dict]: Parsed samples.
+
+        Raises:
+            FileNotFoundError: The info file does not exist.
+            ValueError: Wrong format / version, a missing neighbour (see
+                ``missing_adjacent``) or no sample at all.
+            KeyError: An unknown camera name.
+        """
+        if not exists(self.ann_file, backend_args=self.backend_args):
+            raise FileNotFoundError(
+                f'info file {self.ann_file} not found; create it with '
+                f'tools/create_data.py nuscenes --root-path <data root>')
+        annotations = load(self.ann_file, backend_args=self.backend_args)
+        self._check_metainfo(annotations)
+        for key, value in annotations['metainfo'].items():
+            self._metainfo.setdefault(key, value)
+        data_list = [
+            self.parse_data_info(info) for info in annotations['data_list']
+            if self._check_adjacent(info)
+        ]
+        if not data_list:
+            raise ValueError(
+                f'{self.ann_file} ({self._metainfo.get("split")} split) has '
+                f'no samples for cam_names={self.cam_names}, frame_ids='
+                f'{self.frame_ids}: an empty split cannot be trained or '
+                f'evaluated')
+        return data_list
+
+    def _img_prefix(self, cam: str) -> str:
+        """Path prefix of a camera's images (mmdet3d's rule)."""
+        return self.data_prefix.get(cam, self.data_prefix.get('img', ''))
+
+    def parse_data_info(self, info: dict) -> dict:
+        """Make paths absolute, keep the requested cameras, add annotations.
+
+        Args:
+            info (dict): Raw info entry.
+
+        Returns:
+            dict: The parsed entry (see the class docstring).
+        """
+        info['images'] = {cam: info['images'][cam] for cam in self.cam_names}
+        for cam, img in info['images'].items():
+            for key in ADJACENT_KEYS.values():
+                if img.get(key) is not None:
+                    img[key]['img_path'] = osp.join(
+                        self._img_prefix(cam), img[key]['img_path'])
+        if not self.modality['use_lidar']:
+            info['lidar_points']['lidar_path'] = osp.join(
+                self.data_prefix.get('pts', ''),
+                info['lidar_points']['lidar_path'])
+        if 'sparse_depth_path' in info:
+            info['sparse_depth_path'] = osp.join(
+                osp.dirname(self.ann_file), info['sparse_depth_path'])
+        info['cam_names'] = list(self.cam_names)
+        info['frame_ids'] = list(self.frame_ids)
+        return super().parse_data_info(info)

@@ -1,0 +1,8 @@
+from .augment import SurroundColorJitter, SurroundResizeCrop
+from .formatting import PackSurroundInputs
+from .loading import LoadSparseDepth, LoadSurroundFrames
+
+__all__ = [
+    'LoadSparseDepth', 'LoadSurroundFrames', 'PackSurroundInputs',
+    'SurroundColorJitter', 'SurroundResizeCrop'
+]

@@ -1,0 +1,138 @@
+"""Pure functions of the depth evaluation protocol.
+
+:class:`~projects.bevscope.evaluation.SurroundDepthMetric` composes them:
+map the sparse ground-truth pixels into the network input
+(:func:`pixels_to_input`), read the prediction there bilinearly
+(:func:`sample_depth`), scale (:func:`median_ratio`) and score
+(:func:`compute_depth_errors`).
+"""
+from typing import Dict, Union
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+ArrayLike = Union[np.ndarray, Tensor]
+
+#: Metric names in the order of the paper's Table 1 (plus RMSE log).
+DEPTH_METRICS = ('abs_rel', 'sq_rel', 'rmse', 'rmse_log', 'a1', 'a2', 'a3')
+
+
+def compute_depth_errors(gt: ArrayLike, pred: ArrayLike) -> Dict[str, float]:
+    """Standard depth errors between matching ground-truth and predicted
+    depths.
+
+    With ``d`` the ground truth and ``p`` the prediction (metres):
+    ``abs_rel = mean(|d - p| / d)``, ``sq_rel = mean((d - p)^2 / d)``,
+    ``rmse = sqrt(mean((d - p)^2))``,
+    ``rmse_log = sqrt(mean((log d - log p)^2))`` and
+    ``a_k = mean(max(d / p, p / d) < 1.25^k)`` for k = 1, 2, 3.
+
+    Sq Rel is the definition of Eigen et al., Monodepth2, SurroundDepth and
+    every method of the paper's Table 1. The paper's appendix prints
+    ``mean(((d - p) / d)^2)`` instead, which is not comparable with the
+    numbers in its own tables, so it is not used here.
+
+    Args:
+        gt (np.ndarray | Tensor): Ground-truth depths, shape (M,), > 0.
+        pred (np.ndarray | Tensor): Predicted depths at the same points,
+            shape (M,), > 0.
+
+    Returns:
+        dict[str, float]: One value per name in :data:`DEPTH_METRICS`.
+    """
+    gt = _as_float64(gt)
+    pred = _as_float64(pred)
+    if gt.ndim != 1 or gt.shape != pred.shape:
+        raise ValueError('compute_depth_errors expects two 1-D arrays of the '
+                         f'same length, got gt {gt.shape} and pred '
+                         f'{pred.shape}')
+    if gt.size == 0:
+        raise ValueError('compute_depth_errors got no points')
+    if not (np.all(np.isfinite(gt)) and np.all(gt > 0)
+            and np.all(np.isfinite(pred)) and np.all(pred > 0)):
+        raise ValueError('compute_depth_errors expects finite, positive '
+                         'depths in both gt and pred')
+    diff = gt - pred
+    thresh = np.maximum(gt / pred, pred / gt)
+    return dict(
+        abs_rel=float(np.mean(np.abs(diff) / gt)),
+        sq_rel=float(np.mean(diff**2 / gt)),
+        rmse=float(np.sqrt(np.mean(diff**2))),
+        rmse_log=float(np.sqrt(np.mean((np.log(gt) - np.log(pred))**2))),
+        a1=float(np.mean(thresh < 1.25)),
+        a2=float(np.mean(thresh < 1.25**2)),
+        a3=float(np.mean(thresh < 1.25**3)))
+
+
+def median_ratio(gt: ArrayLike, pred: ArrayLike) -> float:
+    """Per-image median scaling factor ``median(gt) / median(pred)``.
+
+    Args:
+        gt (np.ndarray | Tensor): Ground-truth depths of one image, (M,).
+        pred (np.ndarray | Tensor): Predicted depths at the same points, (M,).
+
+    Returns:
+        float: The factor that multiplies ``pred``.
+    """
+    return float(np.median(_as_float64(gt)) / np.median(_as_float64(pred)))
+
+
+def pixels_to_input(uv: Tensor, img_aug_matrix: Tensor) -> Tensor:
+    """Map original-image pixels into the network input.
+
+    Args:
+        uv (Tensor): Pixel coordinates (u, v) in the original image, (M, 2).
+        img_aug_matrix (Tensor): Homography (3, 3) mapping an original pixel
+            (u, v, 1) to the network-input pixel (resize / crop).
+
+    Returns:
+        Tensor: Network-input pixel coordinates (u', v'), (M, 2).
+    """
+    homo = torch.cat([uv, uv.new_ones(uv.shape[0], 1)], dim=1)
+    mapped = homo @ img_aug_matrix.to(uv).T
+    return mapped[:, :2] / mapped[:, 2:3]
+
+
+def sample_depth(depth: Tensor, uv: Tensor) -> Dict[str, Tensor]:
+    """Read a depth map bilinearly at sub-pixel locations.
+
+    Pixel (u, v) has its centre at integer u, v (u in [0, W - 1]), the
+    convention of ``grid_sample(align_corners=False)``. Reading the input
+    -resolution map at the mapped GT pixels equals upsampling it to the
+    original size with ``F.interpolate(mode='bilinear',
+    align_corners=False)`` and reading there, when ``img_aug_matrix``
+    maps pixel centres to pixel centres; it costs M reads instead of a
+    full-size map per camera.
+
+    Args:
+        depth (Tensor): Depth map, (H, W).
+        uv (Tensor): Locations (u, v) in ``depth``'s pixel coordinates,
+            (M, 2).
+
+    Returns:
+        dict: ``depth`` (M,) the bilinear reads (border values beyond the
+        outermost pixel centres), and ``inside`` (M,) bool, True where the
+        location lies on the image, i.e. within [-0.5, W - 0.5] x
+        [-0.5, H - 0.5].
+    """
+    height, width = depth.shape
+    uv = uv.to(depth)
+    scale = uv.new_tensor([width, height])
+    grid = (2 * uv + 1) / scale - 1
+    values = F.grid_sample(
+        depth[None, None],
+        grid[None, None],
+        mode='bilinear',
+        padding_mode='border',
+        align_corners=False)
+    inside = ((uv >= -0.5) & (uv <= scale - 0.5)).all(dim=1)
+    return dict(depth=values.reshape(-1), inside=inside)
+
+
+def _as_float64(values: ArrayLike) -> np.ndarray:
+    """A CPU float64 numpy copy of an array or tensor."""
+    if isinstance(values, Tensor):
+        values = values.detach().cpu().numpy()
+    return np.asarray(values, dtype=np.float64)

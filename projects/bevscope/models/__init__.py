@@ -1,0 +1,10 @@
+from . import bev_encoders, losses
+from .bevscope import BEVScope
+from .data_preprocessor import SurroundDepthDataPreprocessor
+from .pose_net import SurroundPoseNet
+from .scope_head import ScopeHead
+
+__all__ = [
+    'bev_encoders', 'losses', 'BEVScope', 'ScopeHead',
+    'SurroundDepthDataPreprocessor', 'SurroundPoseNet'
+]

@@ -1,0 +1,161 @@
+"""Multi-scale deformable attention with several reference points a query."""
+import math
+from typing import Optional
+
+import torch
+from mmcv.ops import MultiScaleDeformableAttention
+from mmcv.ops.multi_scale_deform_attn import (
+    MultiScaleDeformableAttnFunction, multi_scale_deformable_attn_pytorch)
+from mmdet3d.utils import OptMultiConfig
+from mmengine.model import constant_init
+from torch import Tensor
+
+
+def deformable_sampling(value: Tensor, spatial_shapes: Tensor,
+                        level_start_index: Tensor, locations: Tensor,
+                        weights: Tensor, im2col_step: int) -> Tensor:
+    """Weighted bilinear sampling of multi-scale values (mmcv's kernels).
+
+    Runs mmcv's compiled op on CUDA (float32 or float16; bfloat16 is run in
+    float32, which the kernel requires) and mmcv's pure-PyTorch path in
+    float32 elsewhere.
+
+    Args:
+        value (Tensor): (bs, num_value, num_heads, head_dims), levels
+            flattened and concatenated.
+        spatial_shapes (Tensor): (num_levels, 2) long ``(h, w)`` per level.
+        level_start_index (Tensor): (num_levels,) long offsets into value.
+        locations (Tensor): (bs, num_query, num_heads, num_levels,
+            num_points, 2) normalised ``(x, y)``, [0, 1] inside the map.
+        weights (Tensor): (bs, num_query, num_heads, num_levels, num_points)
+            attention weights.
+        im2col_step (int): Batch chunk of the CUDA op; reduced to a divisor
+            of bs.
+
+    Returns:
+        Tensor: (bs, num_query, num_heads * head_dims) in value's dtype.
+    """
+    if value.is_cuda:
+        dtype = value.dtype
+        if dtype not in (torch.float16, torch.float32):
+            dtype = torch.float32
+        output = MultiScaleDeformableAttnFunction.apply(
+            value.to(dtype), spatial_shapes, level_start_index,
+            locations.to(dtype), weights.to(dtype),
+            math.gcd(value.shape[0], im2col_step))
+    else:
+        output = multi_scale_deformable_attn_pytorch(value.float(),
+                                                     spatial_shapes,
+                                                     locations.float(),
+                                                     weights.float())
+    return output.to(value.dtype)
+
+
+class AnchoredDeformableAttention(MultiScaleDeformableAttention):
+    """mmcv's deformable attention with ``num_anchors`` reference points.
+
+    The ``num_points`` sampling points of every head and level are split
+    into ``num_anchors`` equal groups; group ``a`` is offset from reference
+    point ``a`` (for instance the heights of a BEV pillar projected into a
+    camera). The softmax is joint over all levels and points. Layers and
+    initialisation are those of ``mmcv.ops.MultiScaleDeformableAttention``
+    (batch first), except that each anchor's initial points spread over
+    1..num_points/num_anchors pixels around it. Unlike the parent, forward
+    returns the projected output without the residual, so the caller can
+    combine several calls first.
+
+    Args:
+        embed_dims (int): Channels C. Defaults to 256.
+        num_heads (int): Attention heads. Defaults to 8.
+        num_levels (int): Feature levels of the value. Defaults to 4.
+        num_points (int): Sampling points per head and level, a multiple of
+            num_anchors. Defaults to 8.
+        num_anchors (int): Reference points per query. Defaults to 1.
+        dropout (float): Dropout on the output. Defaults to 0.1.
+        im2col_step (int): Batch chunk of the CUDA op. Defaults to 64.
+        init_cfg (dict or list[dict], optional): Initialisation config.
+            Defaults to None.
+    """
+
+    def __init__(self,
+                 embed_dims: int = 256,
+                 num_heads: int = 8,
+                 num_levels: int = 4,
+                 num_points: int = 8,
+                 num_anchors: int = 1,
+                 dropout: float = 0.1,
+                 im2col_step: int = 64,
+                 init_cfg: OptMultiConfig = None) -> None:
+        if num_anchors < 1 or num_points % num_anchors:
+            raise ValueError(f'AnchoredDeformableAttention: num_points '
+                             f'({num_points}) must be a positive multiple '
+                             f'of num_anchors ({num_anchors})')
+        self.num_anchors = num_anchors
+        super().__init__(
+            embed_dims=embed_dims,
+            num_heads=num_heads,
+            num_levels=num_levels,
+            num_points=num_points,
+            im2col_step=im2col_step,
+            dropout=dropout,
+            batch_first=True,
+            init_cfg=init_cfg)
+
+    def init_weights(self) -> None:
+        """mmcv's initialisation; offsets fanned out per anchor."""
+        super().init_weights()
+        per_anchor = self.num_points // self.num_anchors
+        thetas = torch.arange(self.num_heads) * (2 * math.pi / self.num_heads)
+        dirs = torch.stack([thetas.cos(), thetas.sin()], -1)
+        dirs = dirs / dirs.abs().max(-1, keepdim=True)[0]
+        radius = torch.arange(1, per_anchor + 1, dtype=torch.float32)
+        grid = dirs.view(-1, 1, 1, 1, 2) * radius.view(1, 1, 1, -1, 1)
+        grid = grid.expand(-1, self.num_levels, self.num_anchors, -1, -1)
+        constant_init(self.sampling_offsets, 0.)
+        self.sampling_offsets.bias.data.copy_(grid.reshape(-1))
+
+    def forward(self,
+                query: Tensor,
+                value: Tensor,
+                reference_points: Tensor,
+                spatial_shapes: Tensor,
+                level_start_index: Tensor,
+                query_pos: Optional[Tensor] = None) -> Tensor:
+        """Attend from every query around its anchors in every level.
+
+        Args:
+            query (Tensor): (bs, num_query, C) queries.
+            value (Tensor): (bs, num_value, C), levels flattened row-major
+                and concatenated.
+            reference_points (Tensor): (bs, num_query, num_anchors, 2)
+                normalised ``(x, y)`` (0 and 1 are the map's outer edges),
+                shared by all levels.
+            spatial_shapes (Tensor): (num_levels, 2) long ``(h, w)``.
+            level_start_index (Tensor): (num_levels,) long offsets into
+                value.
+            query_pos (Tensor, optional): Position embedding added to the
+                query, broadcastable to it. Defaults to None.
+
+        Returns:
+            Tensor: (bs, num_query, C) attention output (no residual).
+        """
+        if query_pos is not None:
+            query = query + query_pos
+        bs, num_query, _ = query.shape
+        num_value = value.shape[1]
+        value = self.value_proj(value).view(bs, num_value, self.num_heads, -1)
+        offsets = self.sampling_offsets(query).view(bs, num_query,
+                                                    self.num_heads,
+                                                    self.num_levels,
+                                                    self.num_anchors, -1, 2)
+        weights = self.attention_weights(query).view(bs, num_query,
+                                                     self.num_heads,
+                                                     -1).softmax(-1)
+        weights = weights.view(bs, num_query, self.num_heads, self.num_levels,
+                               self.num_points)
+        size = spatial_shapes.flip(-1).float().view(1, 1, 1, -1, 1, 1, 2)
+        locations = (reference_points.float()[:, :, None, None, :, None] +
+                     offsets.float() / size).flatten(4, 5)
+        output = deformable_sampling(value, spatial_shapes, level_start_index,
+                                     locations, weights, self.im2col_step)
+        return self.dropout(self.output_proj(output))

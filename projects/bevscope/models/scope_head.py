@@ -1,0 +1,386 @@
+"""ScopeHead: image-BEV fusion and a Monodepth2-style disparity decoder.
+
+Paper Eq. 2-4. For every fused scale ``k`` the image features of the ``N``
+cameras are brought to a small token grid by a depthwise-separable
+convolution, the BEV feature is cut into ``P x P`` patches and embedded to
+the scale's channel count, image tokens (with a learned position and camera
+embedding) and BEV tokens (with a learned position embedding) pass ``Z``
+pre-norm self-attention layers, the BEV tokens are dropped and the image
+tokens are upsampled and added back to the scale's feature map (residual).
+A Monodepth2-style decoder turns the fused scales into sigmoid disparity at
+four scales.
+"""
+from typing import Dict, List, Optional, Sequence, Tuple
+
+import torch
+import torch.nn.functional as F
+from mmengine.model import BaseModule
+from torch import Tensor, nn
+
+from mmdet3d.registry import MODELS
+from mmdet3d.utils import OptMultiConfig
+
+
+class FusionLayer(nn.Module):
+    """Pre-norm transformer layer (Eq. 4) on a token sequence.
+
+    Args:
+        embed_dims (int): Token width C.
+        num_heads (int): Attention heads; must divide ``embed_dims``.
+        mlp_ratio (float): Hidden width of the MLP relative to ``embed_dims``.
+            Defaults to 2.0.
+        dropout (float): Dropout on attention weights and the MLP.
+            Defaults to 0.0.
+    """
+
+    def __init__(self,
+                 embed_dims: int,
+                 num_heads: int,
+                 mlp_ratio: float = 2.0,
+                 dropout: float = 0.0) -> None:
+        super().__init__()
+        if embed_dims % num_heads:
+            raise ValueError(f'embed_dims={embed_dims} is not divisible by '
+                             f'num_heads={num_heads}')
+        self.num_heads = num_heads
+        self.dropout = dropout
+        self.norm1 = nn.LayerNorm(embed_dims)
+        self.qkv = nn.Linear(embed_dims, 3 * embed_dims)
+        self.proj = nn.Linear(embed_dims, embed_dims)
+        self.norm2 = nn.LayerNorm(embed_dims)
+        hidden = int(embed_dims * mlp_ratio)
+        self.mlp = nn.Sequential(
+            nn.Linear(embed_dims, hidden), nn.GELU(), nn.Dropout(dropout),
+            nn.Linear(hidden, embed_dims), nn.Dropout(dropout))
+
+    def forward(self, x: Tensor) -> Tensor:
+        """Apply attention and MLP with residuals.
+
+        Args:
+            x (Tensor): Tokens, (B, L, C).
+
+        Returns:
+            Tensor: Tokens, (B, L, C).
+        """
+        b, length, c = x.shape
+        qkv = self.qkv(self.norm1(x)).view(b, length, 3, self.num_heads,
+                                           c // self.num_heads)
+        q, k, v = qkv.permute(2, 0, 3, 1, 4).unbind(0)
+        attn = F.scaled_dot_product_attention(
+            q, k, v, dropout_p=self.dropout if self.training else 0.0)
+        x = x + self.proj(attn.transpose(1, 2).reshape(b, length, c))
+        return x + self.mlp(self.norm2(x))
+
+
+class ScaleFusion(nn.Module):
+    """Image-BEV fusion for one scale (Eq. 3-4).
+
+    Args:
+        in_channels (int): Channels C_k of the scale's image feature.
+        grid (tuple[int, int]): Token grid (h, w) per camera.
+        num_cams (int): Size of the camera-index embedding table.
+        num_layers (int): Fusion layers Z.
+        head_dims (int): Channels per attention head.
+        mlp_ratio (float): MLP width ratio of the fusion layers.
+        bev_channels (int, optional): BEV channels; None for camera-only
+            fusion.
+        bev_tokens (tuple[int, int], optional): BEV token grid
+            (Hb / P, Wb / P); None for camera-only fusion.
+        patch_size (int): BEV patch size P.
+        patch_embed (bool): True: ViT patch embedding (Conv2d with
+            kernel = stride = P). False: average-pool the BEV to the same
+            token grid and project every cell with a 1x1 conv (Table 5).
+    """
+
+    def __init__(self, in_channels: int, grid: Tuple[int, int], num_cams: int,
+                 num_layers: int, head_dims: int, mlp_ratio: float,
+                 bev_channels: Optional[int],
+                 bev_tokens: Optional[Tuple[int, int]], patch_size: int,
+                 patch_embed: bool) -> None:
+        super().__init__()
+        self.grid = tuple(grid)
+        self.bev_tokens = bev_tokens
+        self.patch_embed = patch_embed
+        # Depthwise-separable conv; the pointwise part is applied after the
+        # adaptive pooling (both are linear, so the order does not change
+        # the result and the 1x1 conv runs on the small grid).
+        self.depthwise = nn.Conv2d(
+            in_channels, in_channels, 3, padding=1, groups=in_channels)
+        self.pointwise = nn.Sequential(
+            nn.Conv2d(in_channels, in_channels, 1),
+            nn.BatchNorm2d(in_channels), nn.ReLU(inplace=True))
+        num_img = self.grid[0] * self.grid[1]
+        self.img_pos = nn.Parameter(torch.zeros(1, 1, num_img, in_channels))
+        self.cam_embed = nn.Parameter(
+            torch.zeros(1, num_cams, 1, in_channels))
+        if bev_channels is not None:
+            if patch_embed:
+                self.bev_embed = nn.Conv2d(
+                    bev_channels,
+                    in_channels,
+                    kernel_size=patch_size,
+                    stride=patch_size)
+            else:
+                self.bev_embed = nn.Conv2d(bev_channels, in_channels, 1)
+            self.bev_pos = nn.Parameter(
+                torch.zeros(1, bev_tokens[0] * bev_tokens[1], in_channels))
+        num_heads = max(1, in_channels // head_dims)
+        self.layers = nn.ModuleList(
+            FusionLayer(in_channels, num_heads, mlp_ratio)
+            for _ in range(num_layers))
+        self.norm = nn.LayerNorm(in_channels)
+        for param in (self.img_pos, self.cam_embed) + (
+            (self.bev_pos, ) if bev_channels is not None else ()):
+            nn.init.trunc_normal_(param, std=0.02)
+
+    def embed_bev(self, bev: Tensor) -> Tensor:
+        """Turn the BEV feature into tokens with position embedding.
+
+        Args:
+            bev (Tensor): BEV feature, (B, C_bev, Hb, Wb).
+
+        Returns:
+            Tensor: BEV tokens, (B, Hb / P * Wb / P, C_k).
+        """
+        if not self.patch_embed:
+            bev = F.adaptive_avg_pool2d(bev, self.bev_tokens)
+        tokens = self.bev_embed(bev).flatten(2).transpose(1, 2)
+        return tokens + self.bev_pos
+
+    def forward(self, feat: Tensor, bev: Optional[Tensor]) -> Tensor:
+        """Fuse one scale.
+
+        Args:
+            feat (Tensor): Image features, (B, N, C_k, H_k, W_k).
+            bev (Tensor, optional): BEV feature, (B, C_bev, Hb, Wb), or None
+                for camera-only fusion.
+
+        Returns:
+            Tensor: Fused image features, (B, N, C_k, H_k, W_k).
+        """
+        b, n, c, h, w = feat.shape
+        if n > self.cam_embed.shape[1]:
+            raise ValueError(f'ScopeHead got {n} cameras but its camera '
+                             f'embedding has {self.cam_embed.shape[1]} '
+                             '(num_cams)')
+        x = self.depthwise(feat.flatten(0, 1))
+        x = self.pointwise(F.adaptive_avg_pool2d(x, self.grid))
+        tokens = x.view(b, n, c, -1).transpose(2, 3)
+        tokens = tokens + self.img_pos + self.cam_embed[:, :n]
+        tokens = tokens.flatten(1, 2)
+        num_img = tokens.shape[1]
+        if bev is not None:
+            tokens = torch.cat([tokens, self.embed_bev(bev)], dim=1)
+        for layer in self.layers:
+            tokens = layer(tokens)
+        img_tokens = self.norm(tokens[:, :num_img])
+        img_tokens = img_tokens.view(b * n, *self.grid, c).permute(0, 3, 1, 2)
+        up = F.interpolate(
+            img_tokens, size=(h, w), mode='bilinear', align_corners=False)
+        return feat + up.view(b, n, c, h, w)
+
+
+class ConvELU(nn.Sequential):
+    """3x3 reflection-padded convolution followed by ELU (Monodepth2)."""
+
+    def __init__(self, in_channels: int, out_channels: int) -> None:
+        super().__init__(
+            nn.ReflectionPad2d(1), nn.Conv2d(in_channels, out_channels, 3),
+            nn.ELU(inplace=True))
+
+
+@MODELS.register_module()
+class ScopeHead(BaseModule):
+    """BEVScope depth head: image-BEV fusion and disparity decoder.
+
+    The decoder follows Monodepth2: starting from the coarsest feature, each
+    step is conv, nearest x2 upsampling, concatenation with the next finer
+    encoder feature and conv; a sigmoid 3x3 conv gives disparity at scales
+    0..3 (1, 1/2, 1/4, 1/8 of the input). The encoder features are expected
+    at strides 2, 4, 8, 16, 32 (ResNet stem and its four stages).
+
+    Args:
+        in_channels (Sequence[int]): Channels of the encoder features, finest
+            first, e.g. ``[64, 64, 128, 256, 512]`` for ResNet18/34.
+        num_cams (int): Number of cameras (size of the camera embedding).
+        bev_channels (int, optional): Channels of the BEV feature. Required
+            when ``use_bev``.
+        bev_shape (tuple[int, int], optional): (Hb, Wb) of the BEV feature.
+            Required when ``use_bev``.
+        use_bev (bool): Fuse BEV tokens. False gives camera-only fusion (the
+            SurroundDepth-like ablation). Defaults to True.
+        patch_embed (bool): BEV tokens by ViT patch embedding. False
+            average-pools the BEV to the same token grid and projects each
+            cell with a 1x1 conv, so token count and cost are the same and
+            only the learned P x P embedding differs (paper Table 5).
+            Defaults to True.
+        patch_size (int): BEV patch size P; must divide Hb and Wb.
+            Defaults to 20.
+        grid (tuple[int, int]): Token grid (h, w) per camera and scale.
+            Defaults to (10, 15) (the paper's 15x10, W x H).
+        fusion_levels (Sequence[int], optional): Indices into ``in_channels``
+            of the fused scales. Defaults to None (all).
+        num_layers (int): Fusion layers Z per scale. Defaults to 8.
+        head_dims (int): Channels per attention head. Defaults to 32.
+        mlp_ratio (float): MLP width ratio in the fusion layers.
+            Defaults to 2.0.
+        dec_channels (Sequence[int]): Decoder channels, finest first.
+            Defaults to (16, 32, 64, 128, 256).
+        num_scales (int): Output scales. Defaults to 4.
+        init_cfg (dict or list[dict], optional): Initialization config.
+    """
+
+    def __init__(self,
+                 in_channels: Sequence[int],
+                 num_cams: int,
+                 bev_channels: Optional[int] = None,
+                 bev_shape: Optional[Tuple[int, int]] = None,
+                 use_bev: bool = True,
+                 patch_embed: bool = True,
+                 patch_size: int = 20,
+                 grid: Tuple[int, int] = (10, 15),
+                 fusion_levels: Optional[Sequence[int]] = None,
+                 num_layers: int = 8,
+                 head_dims: int = 32,
+                 mlp_ratio: float = 2.0,
+                 dec_channels: Sequence[int] = (16, 32, 64, 128, 256),
+                 num_scales: int = 4,
+                 init_cfg: OptMultiConfig = None) -> None:
+        super().__init__(init_cfg=init_cfg)
+        if len(dec_channels) != len(in_channels):
+            raise ValueError(f'dec_channels {tuple(dec_channels)} and '
+                             f'in_channels {tuple(in_channels)} differ in '
+                             'length')
+        if not 1 <= num_scales <= len(in_channels):
+            raise ValueError(f'num_scales={num_scales} must be in '
+                             f'[1, {len(in_channels)}]')
+        self.in_channels = list(in_channels)
+        self.use_bev = use_bev
+        self.num_scales = num_scales
+        bev_tokens = None
+        if use_bev:
+            if bev_channels is None or bev_shape is None:
+                raise ValueError('ScopeHead with use_bev=True needs '
+                                 'bev_channels and bev_shape')
+            if bev_shape[0] % patch_size or bev_shape[1] % patch_size:
+                raise ValueError(f'BEV shape {tuple(bev_shape)} is not '
+                                 f'divisible by patch_size={patch_size}')
+            bev_tokens = (bev_shape[0] // patch_size,
+                          bev_shape[1] // patch_size)
+            self.bev_shape = tuple(bev_shape)
+        if fusion_levels is None:
+            fusion_levels = range(len(in_channels))
+        self.fusion_levels = [int(i) for i in fusion_levels]
+        self.fusions = nn.ModuleDict({
+            str(i): ScaleFusion(
+                self.in_channels[i],
+                grid,
+                num_cams,
+                num_layers,
+                head_dims,
+                mlp_ratio,
+                bev_channels if use_bev else None,
+                bev_tokens,
+                patch_size,
+                patch_embed)
+            for i in self.fusion_levels
+        })
+        num_levels = len(in_channels)
+        self.upconvs0 = nn.ModuleList()
+        self.upconvs1 = nn.ModuleList()
+        for i in range(num_levels):
+            c_in = (self.in_channels[-1]
+                    if i == num_levels - 1 else dec_channels[i + 1])
+            self.upconvs0.append(ConvELU(c_in, dec_channels[i]))
+            c_skip = self.in_channels[i - 1] if i > 0 else 0
+            self.upconvs1.append(
+                ConvELU(dec_channels[i] + c_skip, dec_channels[i]))
+        self.disp_convs = nn.ModuleList(
+            nn.Sequential(
+                nn.ReflectionPad2d(1), nn.Conv2d(dec_channels[s], 1, 3))
+            for s in range(num_scales))
+
+    def fuse(self, img_feats: List[Tensor],
+             bev_feat: Optional[Tensor]) -> List[Tensor]:
+        """Image-BEV fusion of the selected scales (Eq. 2-4).
+
+        Args:
+            img_feats (list[Tensor]): Encoder features, finest first, each
+                (B, N, C_k, H_k, W_k).
+            bev_feat (Tensor, optional): BEV feature, (B, C_bev, Hb, Wb).
+
+        Returns:
+            list[Tensor]: Features of the same shapes, fused ones replaced.
+        """
+        if self.use_bev:
+            if bev_feat is None:
+                raise ValueError('ScopeHead(use_bev=True) needs a BEV feature')
+            if tuple(bev_feat.shape[-2:]) != self.bev_shape:
+                raise ValueError(
+                    f'BEV feature of shape {tuple(bev_feat.shape[-2:])} but '
+                    f'ScopeHead was built for bev_shape={self.bev_shape}')
+        else:
+            bev_feat = None
+        feats = list(img_feats)
+        for i in self.fusion_levels:
+            feats[i] = self.fusions[str(i)](feats[i], bev_feat)
+        return feats
+
+    def decode(self, feats: List[Tensor]) -> List[Tensor]:
+        """Monodepth2 decoder on per-camera features.
+
+        Args:
+            feats (list[Tensor]): Features, finest first, each
+                (B * N, C_k, H_k, W_k) at strides 2, 4, 8, ...
+
+        Returns:
+            list[Tensor]: Sigmoid disparity per scale s = 0..num_scales-1,
+            each (B * N, 1, H / 2**s, W / 2**s).
+        """
+        disps = [None] * self.num_scales
+        x = feats[-1]
+        for i in range(len(feats) - 1, -1, -1):
+            x = F.interpolate(
+                self.upconvs0[i](x), scale_factor=2, mode='nearest')
+            if i > 0:
+                x = torch.cat([x, feats[i - 1]], dim=1)
+            x = self.upconvs1[i](x)
+            if i < self.num_scales:
+                disps[i] = torch.sigmoid(self.disp_convs[i](x))
+        return disps
+
+    def forward(self,
+                img_feats: List[Tensor],
+                bev_feat: Optional[Tensor] = None) -> Dict[str, List[Tensor]]:
+        """Predict disparity for every camera.
+
+        Args:
+            img_feats (list[Tensor]): Encoder features, finest (stride 2)
+                first, each (B, N, C_k, H_k, W_k).
+            bev_feat (Tensor, optional): BEV feature, (B, C_bev, Hb, Wb).
+                Ignored when ``use_bev`` is False.
+
+        Returns:
+            dict: ``disp``: list over scales s of sigmoid disparity,
+            (B, N, 1, H / 2**s, W / 2**s) with (H, W) = 2 * (H_0, W_0).
+        """
+        if len(img_feats) != len(self.in_channels):
+            raise ValueError(f'ScopeHead expects {len(self.in_channels)} '
+                             f'feature levels, got {len(img_feats)}')
+        b, n = img_feats[0].shape[:2]
+        for level, (feat, c) in enumerate(zip(img_feats, self.in_channels)):
+            if feat.shape[2] != c:
+                raise ValueError(f'feature level {level} has {feat.shape[2]} '
+                                 f'channels, ScopeHead expects {c}')
+            if level and feat.shape[-2:] != torch.Size(
+                    (img_feats[level - 1].shape[-2] // 2,
+                     img_feats[level - 1].shape[-1] // 2)):
+                raise ValueError(
+                    'ScopeHead needs each feature level at half the previous '
+                    f'one; level {level} is {tuple(feat.shape[-2:])} after '
+                    f'{tuple(img_feats[level - 1].shape[-2:])} (input size '
+                    'must be divisible by 32)')
+        feats = self.fuse(img_feats, bev_feat)
+        disps = self.decode([f.flatten(0, 1) for f in feats])
+        return dict(
+            disp=[d.view(b, n, *d.shape[1:]) for d in disps])

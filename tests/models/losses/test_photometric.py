@@ -1,0 +1,255 @@
+"""Properties of the photometric losses."""
+import pytest
+import torch
+import torch.nn.functional as F
+
+from projects.bevscope.models.geometry import pose_vec_to_mat, warp
+from projects.bevscope.models.losses import (SSIM, AdaptivePhotometricLoss,
+                                             PhotometricLoss)
+
+
+def reference_ssim(x, y, c1=0.01**2, c2=0.03**2):
+    """SSIM from explicit 3x3 windows (unfold), an independent reference."""
+    b, c, h, w = x.shape
+
+    def windows(img):
+        padded = F.pad(img, (1, 1, 1, 1), mode='reflect')
+        return F.unfold(padded, 3).reshape(b, c, 9, h, w)
+
+    wx, wy = windows(x), windows(y)
+    mu_x, mu_y = wx.mean(2), wy.mean(2)
+    var_x = ((wx - mu_x[:, :, None])**2).mean(2)
+    var_y = ((wy - mu_y[:, :, None])**2).mean(2)
+    cov = ((wx - mu_x[:, :, None]) * (wy - mu_y[:, :, None])).mean(2)
+    return ((2 * mu_x * mu_y + c1) * (2 * cov + c2) /
+            ((mu_x**2 + mu_y**2 + c1) * (var_x + var_y + c2)))
+
+
+def smooth_image(b, h, w, seed=0):
+    """(B, 3, H, W) smooth random texture in [0, 1] (low frequencies)."""
+    g = torch.Generator().manual_seed(seed)
+    coarse = torch.rand(b, 3, h // 4 + 1, w // 4 + 1, generator=g)
+    return F.interpolate(
+        coarse, size=(h, w), mode='bicubic', align_corners=False).clamp(0, 1)
+
+
+def test_ssim_matches_windowed_reference():
+    torch.manual_seed(0)
+    x, y = torch.rand(2, 3, 7, 9), torch.rand(2, 3, 7, 9)
+    y = 0.5 * x + 0.5 * y
+    ours = SSIM()(x, y)
+    assert torch.allclose(ours, reference_ssim(x, y), atol=1e-5)
+    assert torch.allclose(SSIM()(x, x), torch.ones_like(x), atol=1e-5)
+    # Broadcasting over a source axis, as the losses use it.
+    stacked = SSIM()(torch.stack([x, y], 1), x.unsqueeze(1))
+    assert torch.allclose(stacked[:, 1], reference_ssim(y, x), atol=1e-5)
+
+
+def test_identical_is_zero_and_grows_with_shift():
+    img = smooth_image(2, 32, 48)
+    loss = PhotometricLoss(automask=False)
+    losses = []
+    for shift in (0, 1, 3):
+        shifted = torch.roll(img, shift, dims=-1)
+        losses.append(loss(img, shifted.unsqueeze(1)).item())
+    assert losses[0] < 1e-6
+    assert 1e-3 < losses[1] < losses[2]
+
+
+def test_loss_weight_scales():
+    img = smooth_image(1, 16, 16)
+    shifted = torch.roll(img, 2, dims=-1).unsqueeze(1)
+    plain = PhotometricLoss()(img, shifted)
+    assert torch.allclose(
+        PhotometricLoss(loss_weight=3.0)(img, shifted), 3 * plain)
+
+
+def test_minimum_picks_better_source():
+    target = smooth_image(1, 32, 32, seed=0)
+    other = smooth_image(1, 32, 32, seed=1)
+    top = torch.zeros(1, 1, 32, 32, dtype=torch.bool)
+    top[..., :16, :] = True
+    src0 = torch.where(top, target, other)  # right on the top half
+    src1 = torch.where(top, other, target)  # right on the bottom half
+    loss = PhotometricLoss(automask=False)
+    both, maps = loss(target, torch.stack([src0, src1], 1), return_map=True)
+    index = maps['index'][0, 0]
+    assert (index[:14] == 0).all() and (index[18:] == 1).all()
+    assert both < 0.1 * loss(target, src0.unsqueeze(1))
+    assert both < 0.1 * loss(target, src1.unsqueeze(1))
+
+
+def test_invalid_pixels_never_win_and_are_not_counted():
+    torch.manual_seed(0)
+    target = smooth_image(1, 24, 24, seed=0)
+    noisy = (target + 0.2 * torch.randn(1, 3, 24, 24)).clamp(0, 1)
+    warped = torch.stack([target, noisy], 1)
+    valid = torch.ones(1, 2, 1, 24, 24, dtype=torch.bool)
+    valid[:, 0, :, :12] = False  # the perfect source is invalid on top
+    loss = PhotometricLoss(automask=False)
+    value, maps = loss(target, warped, valid, return_map=True)
+    assert (maps['index'][0, 0, :12] == 1).all()
+    # No valid source at all on the top half: not counted.
+    valid[:, 1, :, :12] = False
+    value, maps = loss(target, warped, valid, return_map=True)
+    assert not maps['counted'][..., :12, :].any()
+    scrambled = warped.clone()
+    # Rows above 11 are outside every counted pixel's 3x3 SSIM window.
+    scrambled[..., :11, :] = torch.rand_like(scrambled[..., :11, :])
+    assert torch.allclose(loss(target, scrambled, valid), value)
+    bottom = maps['loss'][..., 12:, :]
+    assert torch.allclose(value, bottom.mean())
+
+
+def test_automask_ignores_pixels_that_match_without_warping():
+    target = smooth_image(1, 32, 32, seed=0)
+    left = torch.zeros(1, 1, 32, 32, dtype=torch.bool)
+    left[..., :16] = True
+    # Unwarped source: identical on the left (static), unrelated elsewhere.
+    identity = torch.where(left, target, smooth_image(1, 32, 32, seed=1))
+    # A poor warp: noise everywhere, but closer than identity on the right.
+    noise = 0.1 * torch.randn(
+        1, 3, 32, 32, generator=torch.Generator().manual_seed(2))
+    warped = (target + noise).unsqueeze(1).requires_grad_()
+    loss = PhotometricLoss(automask=True)
+    value, maps = loss(
+        target, warped, identity=identity.unsqueeze(1), return_map=True)
+    automask = maps['automask'][0, 0]
+    assert not automask[:, :15].any()
+    assert automask[:, 17:].float().mean() > 0.9
+    value.backward()
+    grad = warped.grad[0, 0].abs().sum(0)
+    assert (grad[:, :14] == 0).all() and (grad[:, 18:] > 0).all()
+    # Without automasking the bad warp on the left counts.
+    assert PhotometricLoss(automask=False)(target, warped) > value
+
+
+def test_multi_scale_is_mean_of_scales():
+    target = smooth_image(1, 16, 16)
+    scales = [torch.roll(target, s, -1).unsqueeze(1) for s in (1, 2, 4)]
+    loss = PhotometricLoss(automask=False)
+    expected = torch.stack([loss(target, s) for s in scales]).mean()
+    value, maps = loss(target, scales, return_map=True)
+    assert torch.allclose(value, expected)
+    assert len(maps['loss']) == 3
+
+
+def test_empty_mask_gives_zero_loss_and_zero_grad():
+    torch.manual_seed(0)
+    target = smooth_image(2, 16, 16)
+    warped = torch.rand(2, 2, 3, 16, 16, requires_grad=True)
+    valid = torch.zeros(2, 2, 1, 16, 16, dtype=torch.bool)
+    for loss in (PhotometricLoss(), AdaptivePhotometricLoss()):
+        kwargs = {}
+        if isinstance(loss, AdaptivePhotometricLoss):
+            kwargs['sources_raw'] = warped.detach()
+        value = loss(target, [warped, warped], [valid, valid], **kwargs)
+        value.backward()
+        assert value.item() == 0
+        assert torch.isfinite(warped.grad).all()
+        assert (warped.grad == 0).all()
+        warped.grad = None
+
+
+def test_gradients_flow_to_depth_and_pose():
+    b, h, w = 2, 24, 32
+    src = smooth_image(b, h, w, seed=3)
+    K = torch.eye(4).repeat(b, 1, 1)
+    K[:, 0, 0] = K[:, 1, 1] = 20.0
+    K[:, 0, 2], K[:, 1, 2] = (w - 1) / 2, (h - 1) / 2
+    depth = torch.full((b, 1, h, w), 5.0, requires_grad=True)
+    axisangle = torch.full((b, 3), 0.01, requires_grad=True)
+    translation = torch.full((b, 3), 0.1, requires_grad=True)
+    target = torch.roll(src, 1, -1)
+    for loss in (PhotometricLoss(automask=False),
+                 AdaptivePhotometricLoss(automask=False)):
+        T = pose_vec_to_mat(axisangle, translation)
+        out = warp(src, depth, K, K, T)
+        value = loss(
+            target, out['img'].unsqueeze(1), out['valid'][:, None],
+            **({} if type(loss) is PhotometricLoss else dict(
+                sources_raw=src.unsqueeze(1))))
+        grads = torch.autograd.grad(value, [depth, axisangle, translation])
+        for g in grads:
+            assert torch.isfinite(g).all() and g.abs().sum() > 0
+
+
+@pytest.mark.parametrize('weight', ['one_minus_ssim', 'ssim'])
+def test_adaptive_weight_is_ssim_of_chosen_source(weight):
+    # float64: the reference computes variances in two passes.
+    target = smooth_image(1, 24, 24, seed=0).double()
+    # Candidates in cat([identity, warped]) order, each with its raw image.
+    raw = torch.stack([
+        0.5 * target + 0.5 * smooth_image(1, 24, 24, seed=s) for s in (1, 2, 3)
+    ], 1)
+    g = torch.Generator().manual_seed(4)
+    warped = target.unsqueeze(1) + 0.05 * torch.randn(
+        1, 2, 3, 24, 24, generator=g, dtype=torch.float64)
+    identity = (target + 0.05 * torch.randn(
+        1, 3, 24, 24, generator=g, dtype=torch.float64)).unsqueeze(1)
+    raw[:, 0] = identity[:, 0]
+    loss = AdaptivePhotometricLoss(weight=weight)
+    value, maps = loss(
+        target,
+        warped,
+        identity=identity,
+        sources_raw=raw[:, 1:],
+        return_map=True)
+    chosen = maps['index'][0, 0]
+    assert all((chosen == s).any() for s in range(3))  # all win somewhere
+    sim = torch.stack([
+        reference_ssim(raw[:, s], target).mean(1)[0] for s in range(3)
+    ]).clamp(0, 1)
+    sim = sim.gather(0, chosen[None])[0]
+    expected = 1 - sim if weight == 'one_minus_ssim' else sim
+    assert torch.allclose(maps['weight'][0, 0], expected, atol=1e-8)
+    _, plain = PhotometricLoss()(
+        target, warped, identity=identity, return_map=True)
+    assert torch.equal(plain['index'], maps['index'])
+    assert torch.allclose(value, (plain['loss'] * expected).mean())
+
+
+def test_adaptive_zero_on_static_identical_regions():
+    torch.manual_seed(0)
+    target = smooth_image(1, 32, 32, seed=0)
+    left = torch.zeros(1, 1, 32, 32, dtype=torch.bool)
+    left[..., :16] = True
+    raw = torch.where(left, target, smooth_image(1, 32, 32, seed=1))
+    warped = (target + 0.1 * torch.randn(1, 3, 32, 32)).unsqueeze(1)
+    _, ada = AdaptivePhotometricLoss(automask=False)(
+        target, warped, sources_raw=raw.unsqueeze(1), return_map=True)
+    _, plain = PhotometricLoss(automask=False)(target, warped, return_map=True)
+    assert (ada['loss'][..., :15] == 0).all()
+    assert (plain['loss'][..., :15] > 0).all()
+    assert (ada['loss'][..., 17:] > 0).all()
+
+
+def test_adaptive_bad_arguments():
+    with pytest.raises(ValueError, match='weight'):
+        AdaptivePhotometricLoss(weight='inverse')
+    img = torch.rand(1, 3, 8, 8)
+    with pytest.raises(ValueError, match='sources_raw'):
+        AdaptivePhotometricLoss()(img, img[:, None])
+    with pytest.raises(ValueError, match='warped'):
+        PhotometricLoss()(img, img)
+
+
+def test_float32_and_autocast_bfloat16():
+    target = smooth_image(2, 16, 24)
+    warped = [
+        torch.roll(target, s, -1).unsqueeze(1).repeat(1, 2, 1, 1, 1)
+        for s in (1, 2)
+    ]
+    identity = torch.roll(target, 3, -1).unsqueeze(1)
+    for loss in (PhotometricLoss(), AdaptivePhotometricLoss()):
+        kwargs = dict(identity=identity)
+        if isinstance(loss, AdaptivePhotometricLoss):
+            kwargs['sources_raw'] = warped[0]
+        ref = loss(target, warped, **kwargs)
+        bf16 = {k: v.bfloat16() for k, v in kwargs.items()}
+        with torch.autocast('cpu', dtype=torch.bfloat16):
+            out = loss(target.bfloat16(), [w.bfloat16() for w in warped],
+                       **bf16)
+        assert ref.dtype == out.dtype == torch.float32
+        assert torch.isfinite(out)
+        assert torch.allclose(out, ref, rtol=0.05)

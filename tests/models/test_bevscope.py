@@ -1,0 +1,302 @@
+"""Tests of the BEVScope detector on random tensors and a smoke training.
+
+The random batches have a consistent rig (cameras looking around the car,
+ego driving forward), so every geometric path runs; the smoke test trains
+the synthetic config on the generated synthetic world.
+"""
+import copy
+import math
+
+import pytest
+import torch
+import torch.nn.functional as F
+from mmengine.registry import init_default_scope
+
+from mmdet3d.registry import MODELS
+from mmdet3d.structures import Det3DDataSample
+from projects.bevscope.models.geometry import inverse, pose_vec_to_mat
+
+init_default_scope('mmdet3d')
+
+YAWS = {  # optical axis yaw in the ego frame (x forward, y left), degrees
+    'CAM_FRONT': 0, 'CAM_FRONT_RIGHT': -55, 'CAM_FRONT_LEFT': 55,
+    'CAM_BACK': 180, 'CAM_BACK_LEFT': 110, 'CAM_BACK_RIGHT': -110
+}
+CAMS = list(YAWS)
+
+
+def tiny_model_cfg(cam_names, bev=True, **kwargs):
+    resnet = dict(
+        type='mmdet.ResNet', depth=18, base_channels=8, norm_eval=False)
+    cfg = dict(
+        type='BEVScope',
+        cam_names=cam_names,
+        backbone=dict(resnet, out_indices=(0, 1, 2, 3)),
+        img_neck=dict(
+            type='mmdet.FPN', out_channels=16, start_level=3, num_outs=1),
+        bev_encoder=dict(
+            type='BEVFormerEncoder',
+            embed_dims=16,
+            bev_h=8,
+            bev_w=8,
+            pc_range=[-20., -20., -2., 20., 20., 4.],
+            num_layers=1,
+            num_heads=2,
+            num_levels=1,
+            num_points_in_pillar=2,
+            num_points_spatial=2,
+            num_points_temporal=2,
+            feedforward_channels=32,
+            dropout=0.0),
+        depth_head=dict(
+            type='ScopeHead',
+            patch_size=4,
+            grid=(2, 3),
+            num_layers=1,
+            head_dims=8,
+            dec_channels=(4, 8, 8, 16, 16)),
+        pose_net=dict(
+            type='SurroundPoseNet',
+            encoder=dict(resnet, in_channels=6, out_indices=(3, )),
+            encoder_channels=64,
+            dec_channels=16),
+        photometric_loss=dict(type='AdaptivePhotometricLoss'),
+        smooth_loss=dict(type='SmoothnessLoss', loss_weight=1e-3),
+        pose_loss=dict(type='PoseConsistencyLoss', loss_weight=1e-4),
+        depth_cons_loss=dict(type='DepthConsistencyLoss', loss_weight=1e-4),
+        sources=('temporal', 'spatial'),
+        min_depth=0.5,
+        max_depth=40.0)
+    if not bev:
+        cfg.update(bev_encoder=None, img_neck=None)
+    cfg.update(kwargs)
+    return cfg
+
+
+def build(cfg, seed=0):
+    torch.manual_seed(seed)
+    model = MODELS.build(cfg)
+    model.init_weights()
+    return model
+
+
+def rig(cam_names):
+    """cam2ego (N, 4, 4): z forward along the yaw, x right, y down."""
+    mats = []
+    for name in cam_names:
+        yaw = math.radians(YAWS[name])
+        z = torch.tensor([math.cos(yaw), math.sin(yaw), 0.])
+        x = torch.tensor([math.sin(yaw), -math.cos(yaw), 0.])
+        y = torch.tensor([0., 0., -1.])
+        mat = torch.eye(4)
+        mat[:3, :3] = torch.stack([x, y, z], 1)
+        mat[:3, 3] = torch.tensor([z[0], z[1], 1.5])
+        mats.append(mat)
+    return torch.stack(mats)
+
+
+def make_batch(b=2, cam_names=CAMS[:3], frame_ids=(0, -1, 1), h=64, w=96,
+               seed=0):
+    """Preprocessed inputs and data samples of a consistent rig."""
+    gen = torch.Generator().manual_seed(seed)
+    n, t = len(cam_names), len(frame_ids)
+    raw = torch.rand(b, n, t, 3, h // 8, w // 8, generator=gen)
+    raw = F.interpolate(raw.flatten(0, 2), (h, w), mode='bilinear')
+    raw = raw.view(b, n, t, 3, h, w)
+    mean = torch.tensor([123.675, 116.28, 103.53]).view(3, 1, 1)
+    std = torch.tensor([58.395, 57.12, 57.375]).view(3, 1, 1)
+    K = torch.eye(4)
+    K[0, 0] = K[1, 1] = 0.6 * w
+    K[0, 2], K[1, 2] = (w - 1) / 2, (h - 1) / 2
+    cam2ego = rig(cam_names)[None, :, None].expand(b, n, t, 4, 4)
+    ego2global = torch.stack([
+        pose_vec_to_mat(
+            torch.tensor([0., 0., 0.02 * f]), torch.tensor([f * 1., 0., 0.]))
+        for f in frame_ids
+    ])[None, None].expand(b, n, t, 4, 4).clone()
+    lidar2ego = torch.eye(4)
+    lidar2ego[2, 3] = 1.8
+    lidar2ego = lidar2ego.expand(b, 4, 4)
+    lidar_ego2global = ego2global[:, 0, 0]
+    cam2img = K.expand(b, n, t, 4, 4)
+    lidar2img = (cam2img[:, :, 0] @ inverse(cam2ego[:, :, 0]) @
+                 inverse(ego2global[:, :, 0]) @
+                 (lidar_ego2global @ lidar2ego)[:, None])
+    inputs = dict(
+        imgs=(raw * 255 - mean) / std,
+        imgs_raw=raw,
+        cam2img=cam2img.contiguous(),
+        cam2ego=cam2ego.contiguous(),
+        ego2global=ego2global,
+        lidar2img=lidar2img,
+        lidar2ego=lidar2ego.contiguous(),
+        lidar_ego2global=lidar_ego2global)
+    samples = [
+        Det3DDataSample(
+            metainfo=dict(
+                cam_names=list(cam_names),
+                frame_ids=list(frame_ids),
+                token=f'sample{i}',
+                img_shape=(h, w))) for i in range(b)
+    ]
+    return inputs, samples
+
+
+def grad_norm(module):
+    grads = [p.grad.abs().sum() for p in module.parameters()
+             if p.grad is not None]
+    return float(sum(grads)) if grads else 0.0
+
+
+@pytest.mark.parametrize('bev', [True, False])
+def test_loss_keys_and_gradients(bev):
+    model = build(tiny_model_cfg(CAMS[:3], bev=bev))
+    inputs, samples = make_batch()
+    losses = model.loss(inputs, samples)
+    assert set(losses) == {
+        'loss_photometric', 'loss_smooth', 'loss_pose', 'loss_depth_cons'
+    }
+    assert all(torch.isfinite(v) and v.requires_grad for v in losses.values())
+    assert losses['loss_photometric'] > 0
+    sum(losses.values()).backward()
+    parts = ['backbone', 'depth_head', 'pose_net'] + (['bev_encoder']
+                                                      if bev else [])
+    for part in parts:
+        assert grad_norm(getattr(model, part)) > 0, part
+    if bev:
+        assert grad_norm(model.img_neck) > 0
+        assert model.depth_head.fusions['4'].bev_embed.weight.grad.abs().sum(
+        ) > 0
+    else:
+        assert model.bev_encoder is None and not model.depth_head.use_bev
+
+
+def test_predict_gives_metric_depth_per_camera():
+    model = build(tiny_model_cfg(CAMS)).eval()
+    inputs, samples = make_batch(b=1, cam_names=CAMS, frame_ids=(0, -1))
+    with torch.no_grad():
+        out = model.predict(inputs, samples)
+    depth = out[0].pred_depth.depth
+    assert depth.shape == (6, 64, 96)
+    assert (depth >= 0.5).all() and (depth <= 40.0).all()
+    disp = model._forward(inputs, samples)['disp']
+    assert [tuple(d.shape) for d in disp] == [(1, 6, 1, 64 // 2**s,
+                                               96 // 2**s)
+                                              for s in range(4)]
+
+
+def test_batch_elements_are_independent():
+    """No state across samples or calls: sample 1 alone == in a batch."""
+    model = build(tiny_model_cfg(CAMS[:3])).eval()
+    inputs, samples = make_batch(b=2)
+    single = {k: v[1:] for k, v in inputs.items()}
+    with torch.no_grad():
+        both = model._forward(inputs, samples)['disp'][0]
+        alone = model._forward(single, samples[1:])['disp'][0]
+        again = model._forward(inputs, samples)['disp'][0]
+    assert torch.allclose(both[1:], alone, atol=1e-5)
+    assert torch.equal(both, again)
+
+
+def test_previous_frame_feeds_the_bev_only_with_temporal_bev():
+    inputs, samples = make_batch(b=1)
+    changed = dict(inputs)
+    changed['imgs'] = inputs['imgs'].clone()
+    changed['imgs'][:, :, 1] = torch.randn_like(changed['imgs'][:, :, 1])
+    for temporal_bev in (True, False):
+        model = build(
+            tiny_model_cfg(CAMS[:3], temporal_bev=temporal_bev)).eval()
+        with torch.no_grad():
+            ref = model._forward(inputs, samples)['disp'][0]
+            out = model._forward(changed, samples)['disp'][0]
+        assert (ref - out).abs().max() > 1e-6 if temporal_bev else \
+            torch.equal(ref, out)
+
+
+def test_spatial_sources_use_the_extrinsics():
+    model = build(tiny_model_cfg(CAMS[:3], sources=('spatial', )))
+    inputs, samples = make_batch(b=1)
+    src = model._photo_sources(inputs, [0, -1, 1], {})
+    # 3 cameras in a ring: each has two neighbours -> two spatial sources
+    assert src['img'].shape[:3] == (1, 3, 2) and src['identity'] is None
+    cam2global = inputs['ego2global'][0, :, 0] @ inputs['cam2ego'][0, :, 0]
+    point = torch.tensor([5., 2., 1., 1.])  # a world point
+    for i in range(3):
+        for s in range(2):
+            T = src['T'][0, i, s]
+            # the neighbour whose image was picked
+            j = [k for k in range(3)
+                 if torch.equal(src['img'][0, i, s], inputs['imgs_raw'][0, k,
+                                                                        0])]
+            assert len(j) == 1 and j[0] != i
+            p_i = inverse(cam2global[i]) @ point
+            p_j = inverse(cam2global[j[0]]) @ point
+            assert torch.allclose(T @ p_i, p_j, atol=1e-4)
+    losses = model.loss(inputs, samples)  # no pose needed, no loss_pose
+    assert 'loss_pose' not in losses and losses['loss_photometric'] > 0
+
+
+def test_bad_batches_give_clear_errors():
+    model = build(tiny_model_cfg(CAMS[:3]))
+    inputs, samples = make_batch(cam_names=CAMS[:2])
+    with pytest.raises(ValueError, match='2 cameras.*configured for 3'):
+        model.loss(inputs, samples)
+    inputs, samples = make_batch(cam_names=[CAMS[0], CAMS[2], CAMS[1]])
+    with pytest.raises(ValueError, match='has cameras'):
+        model.loss(inputs, samples)
+    inputs, samples = make_batch(frame_ids=(0, ))
+    with pytest.raises(ValueError, match='need an adjacent frame'):
+        model.loss(inputs, samples)
+    inputs, samples = make_batch(h=48)
+    with pytest.raises(ValueError, match='divisible by 32'):
+        model.loss(inputs, samples)
+    with pytest.raises(ValueError, match='use_bev'):
+        build(
+            tiny_model_cfg(
+                CAMS[:3],
+                bev=False,
+                depth_head=dict(tiny_model_cfg(CAMS)['depth_head'],
+                                use_bev=True)))
+
+
+def test_checkpoint_from_another_architecture_is_refused():
+    model = build(tiny_model_cfg(CAMS[:3]))
+    same = build(tiny_model_cfg(CAMS[:3]), seed=1)
+    same.load_state_dict(model.state_dict())
+    for (k, v), w in zip(same.state_dict().items(),
+                         model.state_dict().values()):
+        assert torch.equal(v, w), k
+    camera_only = build(tiny_model_cfg(CAMS[:3], bev=False))
+    with pytest.raises(RuntimeError, match='another architecture.*'
+                       'bev_encoder'):
+        model.load_state_dict(camera_only.state_dict(), strict=False)
+    wider = tiny_model_cfg(CAMS[:3])
+    wider['depth_head'] = dict(wider['depth_head'], head_dims=4, grid=(3, 3))
+    with pytest.raises(RuntimeError, match='shape mismatches'):
+        model.load_state_dict(build(wider).state_dict(), strict=False)
+
+
+def test_non_finite_loss_skips_the_update(monkeypatch):
+    model = build(tiny_model_cfg(CAMS[:3]))
+    optim = torch.optim.Adam(model.parameters(), lr=1e-2)
+    inputs, samples = make_batch()
+    # one real step so that Adam has moments that a zero gradient would use
+    sum(model.loss(inputs, samples).values()).backward()
+    optim.step()
+    optim.zero_grad()
+    before = copy.deepcopy(model.state_dict())
+    moments = copy.deepcopy(optim.state_dict())
+    monkeypatch.setattr(model.smooth_loss, 'forward',
+                        lambda disp, img: disp.sum() * float('nan'))
+    warnings = []
+    monkeypatch.setattr(
+        'projects.bevscope.models.bevscope.print_log',
+        lambda msg, **kwargs: warnings.append(msg))
+    losses = model.loss(inputs, samples)
+    assert warnings and 'loss_smooth' in warnings[0]
+    assert all(v == 0 for v in losses.values())
+    sum(losses.values()).backward()
+    optim.step()
+    for k, v in model.state_dict().items():
+        assert torch.equal(v, before[k]), k
+    assert str(optim.state_dict()) == str(moments)

@@ -1,0 +1,119 @@
+"""Tests of SurroundPoseNet: rigid outputs, pair order, joint mode, init."""
+import pytest
+import torch
+
+from projects.bevscope.models.geometry import conjugate, pose_vec_to_mat
+from projects.bevscope.models.pose_net import SurroundPoseNet
+
+ENCODER = dict(
+    type='mmdet.ResNet',
+    depth=18,
+    in_channels=6,
+    base_channels=8,
+    out_indices=(3, ),
+    norm_eval=False)
+
+
+def make_net(**kwargs) -> SurroundPoseNet:
+    torch.manual_seed(0)
+    cfg = dict(
+        encoder=ENCODER, encoder_channels=64, dec_channels=16,
+        output_scale=1.0)
+    cfg.update(kwargs)
+    return SurroundPoseNet(**cfg).eval()
+
+
+def rig(n: int) -> torch.Tensor:
+    """cam2ego of n cameras looking around the car, (1, n, 4, 4)."""
+    yaw = torch.arange(n) * 2 * torch.pi / n
+    axisangle = torch.stack([torch.zeros(n), torch.zeros(n), yaw], -1)
+    trans = torch.stack([yaw.cos(), yaw.sin(), torch.full((n, ), 1.5)], -1)
+    return pose_vec_to_mat(axisangle, trans)[None]
+
+
+def images(b: int, n: int, seed: int) -> torch.Tensor:
+    return torch.randn(
+        b, n, 3, 64, 64, generator=torch.Generator().manual_seed(seed))
+
+
+@pytest.mark.parametrize('pose_mode', ['per_camera', 'joint'])
+@pytest.mark.parametrize('b,n', [(1, 6), (2, 3)])
+def test_outputs_are_rigid_motions(pose_mode, b, n):
+    net = make_net(pose_mode=pose_mode)
+    out = net(images(b, n, 0), images(b, n, 1), 1, rig(n).expand(b, n, 4, 4))
+    motion = out['cam_T_cam']
+    assert motion.shape == (b, n, 4, 4)
+    rot = motion[..., :3, :3]
+    eye = torch.eye(3).expand_as(rot)
+    assert torch.allclose(rot @ rot.transpose(-1, -2), eye, atol=1e-5)
+    assert torch.allclose(torch.det(rot), torch.ones(b, n), atol=1e-5)
+    assert torch.allclose(motion[..., 3, :],
+                          torch.tensor([0., 0., 0., 1.]).expand(b, n, 4),
+                          atol=1e-6)
+    assert out['axisangle'].shape[1] == (1 if pose_mode == 'joint' else n)
+
+
+def test_earlier_source_is_the_inverse_of_the_swapped_pair():
+    net = make_net()
+    a, b, cams = images(2, 3, 0), images(2, 3, 1), rig(3).expand(2, 3, 4, 4)
+    before = net(a, b, -1, cams)['cam_T_cam']  # T_b_from_a, b earlier
+    after = net(b, a, 1, cams)['cam_T_cam']  # T_a_from_b, a later
+    assert torch.allclose(before @ after, torch.eye(4).expand(2, 3, 4, 4),
+                          atol=1e-5)
+    # And the motion is not trivially the identity.
+    assert (after - torch.eye(4)).abs().max() > 1e-3
+
+
+def test_joint_mode_gives_one_ego_motion():
+    cams = rig(4)
+    tgt, src = images(1, 4, 0), images(1, 4, 1)
+    for mode, agree in (('joint', True), ('per_camera', False)):
+        motion = make_net(pose_mode=mode)(tgt, src, 1, cams)['cam_T_cam']
+        ego = conjugate(motion, cams)  # E_i P_i E_i^-1: ego frame
+        spread = (ego - ego.mean(dim=1, keepdim=True)).abs().max()
+        assert (spread < 1e-5) == agree, (mode, spread)
+
+
+def test_joint_mode_is_invariant_to_camera_order():
+    net = make_net(pose_mode='joint')
+    cams = rig(3)
+    tgt, src = images(1, 3, 0), images(1, 3, 1)
+    perm = torch.tensor([2, 0, 1])
+    ref = net(tgt, src, 1, cams)['cam_T_cam']
+    out = net(tgt[:, perm], src[:, perm], 1, cams[:, perm])['cam_T_cam']
+    assert torch.allclose(out, ref[:, perm], atol=1e-5)
+
+
+def test_output_scale_and_gradients():
+    net = make_net(output_scale=0.0)
+    cams = rig(2)
+    out = net(images(1, 2, 0), images(1, 2, 1), -1, cams)['cam_T_cam']
+    assert torch.allclose(out, torch.eye(4).expand(1, 2, 4, 4))
+    net = make_net(output_scale=0.01).train()
+    out = net(images(1, 2, 0), images(1, 2, 1), 1, cams)['cam_T_cam']
+    out[..., :3, 3].sum().backward()
+    for name in ('encoder.conv1.weight', 'encoder.layer4.1.conv2.weight',
+                 'decoder.0.weight', 'decoder.6.weight'):
+        grad = dict(net.named_parameters())[name].grad
+        assert grad is not None and grad.abs().sum() > 0, name
+
+
+def test_pretrained_first_conv_is_repeated_and_halved(tmp_path):
+    rgb = make_net(encoder=dict(ENCODER, in_channels=3)).encoder
+    path = tmp_path / 'rgb.pth'
+    torch.save(dict(state_dict=rgb.state_dict()), path)
+    net = make_net(pretrained=str(path))
+    net.init_weights()
+    conv1 = net.encoder.conv1.weight
+    assert conv1.shape[1] == 6
+    assert torch.allclose(conv1[:, :3], rgb.conv1.weight / 2)
+    assert torch.allclose(conv1[:, 3:], rgb.conv1.weight / 2)
+    assert torch.equal(net.encoder.layer2[0].conv1.weight,
+                       rgb.layer2[0].conv1.weight)
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError, match='pose_mode'):
+        make_net(pose_mode='ego')
+    with pytest.raises(ValueError, match='!= 0'):
+        make_net()(images(1, 1, 0), images(1, 1, 1), 0, rig(1))
