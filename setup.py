@@ -1,18 +1,16 @@
 """Installs ``projects.bevscope``; its dependencies are read from the one
 place the stack is pinned, requirements/constraints.txt.
 
-mmcv is not installed through here: it needs its compiled ops, built against
-the installed torch (see README, "Install").
+Install mmcv first (README, "Install"): it needs its compiled ops, built
+against the installed torch, which pip's build isolation would not see.
 """
 import os.path as osp
-
 from setuptools import find_packages, setup
 
 HERE = osp.dirname(osp.abspath(__file__))
 # Build and lint tools are pinned there too, but are not runtime needs.
 NOT_RUNTIME = {
-    'setuptools', 'ninja', 'wheel', 'pytest', 'flake8', 'isort', 'yapf',
-    'mmcv'
+    'setuptools', 'ninja', 'wheel', 'pytest', 'flake8', 'isort', 'yapf'
 }
 
 

@@ -12,7 +12,8 @@ from mmengine.registry import init_default_scope
 from projects.bevscope.utils import load_config
 
 CONFIG_ROOT = Path(__file__).resolve().parents[1] / 'configs'
-CONFIGS = sorted(p for p in CONFIG_ROOT.rglob('*.py') if '_base_' not in p.parts)
+CONFIGS = sorted(
+    p for p in CONFIG_ROOT.rglob('*.py') if '_base_' not in p.parts)
 
 
 def test_configs_exist():
@@ -22,7 +23,8 @@ def test_configs_exist():
 @pytest.fixture(params=CONFIGS, ids=lambda p: str(p.relative_to(CONFIG_ROOT)))
 def cfg(request):
     cfg = load_config(str(request.param))
-    assert cfg.get('custom_imports', {}).get('imports') == ['projects.bevscope']
+    imports = cfg.get('custom_imports', {}).get('imports')
+    assert imports == ['projects.bevscope']
     init_default_scope(cfg.get('default_scope', 'mmdet3d'))
     return cfg
 
@@ -42,6 +44,8 @@ def test_pipelines_build(cfg):
 def test_evaluators_build(cfg):
     from mmdet3d.registry import METRICS
     for key in ('val_evaluator', 'test_evaluator'):
-        evaluator = cfg[key]
-        for metric in evaluator if isinstance(evaluator, list) else [evaluator]:
+        metrics = cfg[key]
+        if not isinstance(metrics, list):
+            metrics = [metrics]
+        for metric in metrics:
             assert METRICS.build(metric) is not None

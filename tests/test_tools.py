@@ -57,8 +57,11 @@ def test_missing_checkpoint_is_one_line(tiny_config, tmp_path):
 
 
 def test_load_config_checks_every_override(tiny_config):
-    cfg = load_config(str(tiny_config), {'model.backbone.depth': 34,
-                                         'stages.1.lr': 0.5})
+    cfg = load_config(
+        str(tiny_config), {
+            'model.backbone.depth': 34,
+            'stages.1.lr': 0.5
+        })
     assert cfg.model.backbone.depth == 34 and cfg.stages[1].lr == 0.5
     with pytest.raises(ConfigError, match='no index 2'):
         load_config(str(tiny_config), {'stages.2.lr': 0.5})

@@ -8,15 +8,12 @@ import os
 import os.path as osp
 import sys
 
+from mmengine.config import DictAction
+from mmengine.runner import Runner
+
 ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
 if ROOT not in sys.path:  # so that custom_imports finds projects.bevscope
     sys.path.insert(0, ROOT)
-
-from mmengine.config import DictAction  # noqa: E402
-from mmengine.runner import Runner  # noqa: E402
-
-from projects.bevscope.utils import (ConfigError, load_config,  # noqa: E402
-                                     use_gloo_without_cuda)
 
 
 def parse_args(argv=None):
@@ -46,6 +43,8 @@ def parse_args(argv=None):
 
 
 def build_config(args):
+    from projects.bevscope.utils import (ConfigError, load_config,
+                                         use_gloo_without_cuda)
     if not osp.isfile(args.checkpoint):
         raise ConfigError(f'checkpoint not found: {args.checkpoint}')
     cfg = load_config(args.config, args.cfg_options)
@@ -61,6 +60,7 @@ def build_config(args):
 
 
 def main(argv=None):
+    from projects.bevscope.utils import ConfigError
     args = parse_args(argv)
     try:
         cfg = build_config(args)

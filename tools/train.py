@@ -11,15 +11,12 @@ import os
 import os.path as osp
 import sys
 
+from mmengine.config import DictAction
+from mmengine.runner import Runner
+
 ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
 if ROOT not in sys.path:  # so that custom_imports finds projects.bevscope
     sys.path.insert(0, ROOT)
-
-from mmengine.config import DictAction  # noqa: E402
-from mmengine.runner import Runner  # noqa: E402
-
-from projects.bevscope.utils import (ConfigError, load_config,  # noqa: E402
-                                     use_gloo_without_cuda)
 
 
 def parse_args(argv=None):
@@ -62,6 +59,8 @@ def parse_args(argv=None):
 
 
 def build_config(args):
+    from projects.bevscope.utils import (ConfigError, load_config,
+                                         use_gloo_without_cuda)
     cfg = load_config(args.config, args.cfg_options)
     cfg.launcher = args.launcher
     use_gloo_without_cuda(cfg)
@@ -92,6 +91,7 @@ def build_config(args):
 
 
 def main(argv=None):
+    from projects.bevscope.utils import ConfigError
     args = parse_args(argv)
     try:
         cfg = build_config(args)

@@ -1,7 +1,8 @@
 # Runtime shared by every BEVScope config: mmdet3d's, plus the plugin import.
 _base_ = ['mmdet3d::_base_/default_runtime.py']
 
-custom_imports = dict(imports=['projects.bevscope'], allow_failed_imports=False)
+custom_imports = dict(
+    imports=['projects.bevscope'], allow_failed_imports=False)
 
 default_hooks = dict(
     logger=dict(type='LoggerHook', interval=10),

@@ -73,7 +73,6 @@ def load_config(path: str,
     return cfg
 
 
-
 def use_gloo_without_cuda(cfg: Config) -> None:
     """Make a distributed config run on a CPU-only host.
 
@@ -93,5 +92,6 @@ def use_gloo_without_cuda(cfg: Config) -> None:
         find_unused_parameters=cfg.get('find_unused_parameters', False))
     wrapper['device_ids'] = None  # explicit keys win over mmengine's default
     cfg.model_wrapper_cfg = wrapper
+
 
 __all__ = ['ConfigError', 'load_config', 'use_gloo_without_cuda']
