@@ -5,8 +5,8 @@
 
 For each input size (the ``size`` of every ``SurroundResizeCrop`` in the
 pipeline; ``config`` keeps the config's own) and worker count, the loader is
-built afresh, the first batch (worker start-up) is discarded and the next
-``--batches`` are timed.
+built afresh with an endless sampler, the first batch (worker start-up) is
+discarded and the next ``--batches`` are timed.
 """
 import argparse
 import copy
@@ -20,6 +20,7 @@ if ROOT not in sys.path:  # so that custom_imports finds projects.bevscope
     sys.path.insert(0, ROOT)
 
 from mmengine.config import Config, DictAction  # noqa: E402
+from mmengine.logging import MMLogger  # noqa: E402
 from mmengine.registry import init_default_scope  # noqa: E402
 from mmengine.runner import Runner  # noqa: E402
 
@@ -71,12 +72,7 @@ def measure(loader_cfg: dict, batches: int) -> Tuple[float, tuple]:
     first = next(it)
     count, start = 0, time.perf_counter()
     for _ in range(batches):
-        try:
-            batch = next(it)
-        except StopIteration:
-            it = iter(loader)
-            batch = next(it)
-        count += len(batch['data_samples'])
+        count += len(next(it)['data_samples'])
     elapsed = time.perf_counter() - start
     return count / elapsed, tuple(first['inputs']['imgs'][0].shape)
 
@@ -84,6 +80,7 @@ def measure(loader_cfg: dict, batches: int) -> Tuple[float, tuple]:
 def main() -> None:
     """Entry point."""
     args = parse_args()
+    MMLogger.get_instance('benchmark_dataloader', log_level='WARNING')
     cfg: Config = load_config(args.config, args.cfg_options)
     init_default_scope(cfg.get('default_scope', 'mmdet3d'))
     base = copy.deepcopy(cfg[f'{args.split}_dataloader'])
@@ -99,7 +96,12 @@ def main() -> None:
                     raise ValueError(f'{args.config}: no SurroundResizeCrop '
                                      f'in the {args.split} pipeline to set '
                                      f'size {size}')
-            loader_cfg.update(num_workers=workers, persistent_workers=False)
+            shuffle = loader_cfg.get('sampler', {}).get('shuffle', False)
+            # an endless sampler: short splits do not restart the workers
+            loader_cfg.update(
+                num_workers=workers,
+                persistent_workers=False,
+                sampler=dict(type='InfiniteSampler', shuffle=shuffle))
             rate, shape = measure(loader_cfg, args.batches)
             rows.append((f'{shape[-2]}x{shape[-1]}', workers, rate, shape))
             print(

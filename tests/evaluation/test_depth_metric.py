@@ -278,3 +278,18 @@ def test_evaluator_with_data_samples_and_table():
     with mock.patch(PRINT_LOG):
         direct = metric.compute_metrics(metric.results)
     assert direct['scale_aware/abs_rel'] == pytest.approx(0.125)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason='needs CUDA')
+def test_prediction_on_gpu_matches_cpu():
+    rng = np.random.default_rng(0)
+    pred = rng.uniform(2, 30, (2, H, W)).astype(np.float32)
+    uv = grid_points(1) + 0.3
+    gt = [points(uv, rng.uniform(2, 30, len(uv))) for _ in range(2)]
+    cpu = evaluate([make_sample(pred, gt)])
+    sample = make_sample(pred, gt)
+    sample.pred_depth = sample.pred_depth.to('cuda')
+    gpu = evaluate([sample])
+    assert gpu.keys() == cpu.keys()
+    for key, value in cpu.items():
+        assert gpu[key] == pytest.approx(value, rel=1e-5)

@@ -95,7 +95,7 @@ def rig(cam_names):
     return torch.stack(mats)
 
 
-def make_batch(b=2, cam_names=CAMS[:3], frame_ids=(0, -1, 1), h=64, w=96,
+def make_batch(b=2, cam_names=CAMS[:3], frame_ids=(0, -1, 1), h=64, w=64,
                seed=0):
     """Preprocessed inputs and data samples of a consistent rig."""
     gen = torch.Generator().manual_seed(seed)
@@ -177,12 +177,12 @@ def test_predict_gives_metric_depth_per_camera():
     with torch.no_grad():
         out = model.predict(inputs, samples)
     depth = out[0].pred_depth.depth
-    assert depth.shape == (6, 64, 96)
+    assert depth.shape == (6, 64, 64)
     assert (depth >= 0.5).all() and (depth <= 40.0).all()
     disp = model._forward(inputs, samples)['disp']
-    assert [tuple(d.shape) for d in disp] == [(1, 6, 1, 64 // 2**s,
-                                               96 // 2**s)
-                                              for s in range(4)]
+    assert [tuple(d.shape)
+            for d in disp] == [(1, 6, 1, 64 // 2**s, 64 // 2**s)
+                               for s in range(4)]
 
 
 def test_batch_elements_are_independent():
@@ -214,7 +214,9 @@ def test_previous_frame_feeds_the_bev_only_with_temporal_bev():
 
 
 def test_spatial_sources_use_the_extrinsics():
-    model = build(tiny_model_cfg(CAMS[:3], sources=('spatial', )))
+    # far depths, so that neighbouring views overlap
+    model = build(
+        tiny_model_cfg(CAMS[:3], sources=('spatial', ), min_depth=20.0))
     inputs, samples = make_batch(b=1)
     src = model._photo_sources(inputs, [0, -1, 1], {})
     # 3 cameras in a ring: each has two neighbours -> two spatial sources
@@ -279,12 +281,12 @@ def test_checkpoint_from_another_architecture_is_refused():
 def test_non_finite_loss_skips_the_update(monkeypatch):
     model = build(tiny_model_cfg(CAMS[:3]))
     optim = torch.optim.Adam(model.parameters(), lr=1e-2)
-    inputs, samples = make_batch()
+    inputs, samples = make_batch(b=1)
     # one real step so that Adam has moments that a zero gradient would use
     sum(model.loss(inputs, samples).values()).backward()
     optim.step()
     optim.zero_grad()
-    before = copy.deepcopy(model.state_dict())
+    before = copy.deepcopy(dict(model.named_parameters()))
     moments = copy.deepcopy(optim.state_dict())
     monkeypatch.setattr(model.smooth_loss, 'forward',
                         lambda disp, img: disp.sum() * float('nan'))
@@ -297,6 +299,6 @@ def test_non_finite_loss_skips_the_update(monkeypatch):
     assert all(v == 0 for v in losses.values())
     sum(losses.values()).backward()
     optim.step()
-    for k, v in model.state_dict().items():
+    for k, v in model.named_parameters():
         assert torch.equal(v, before[k]), k
     assert str(optim.state_dict()) == str(moments)

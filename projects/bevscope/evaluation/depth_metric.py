@@ -153,19 +153,20 @@ class SurroundDepthMetric(BaseMetric):
             raise ValueError(
                 'SurroundDepthMetric got no samples: check the val/test '
                 'dataloader and that the model sets `pred_depth`')
-        images = [(sample, cam, image) for sample in results
-                  for cam, image in sample['cams'].items()]
-        num_used = sum(image['num_used'] for _, _, image in images)
+        images = [
+            image for sample in results for image in sample['cams'].values()
+        ]
+        num_used = sum(image['num_used'] for image in images)
         if num_used == 0:
             raise ValueError(
                 'SurroundDepthMetric: no GT depth point survived in '
                 f'{len(results)} samples ({len(images)} camera images): '
-                f"{sum(i['num_gt'] for _, _, i in images)} points in all, "
-                f"{sum(i['num_in_range'] for _, _, i in images)} within "
+                f"{sum(i['num_gt'] for i in images)} points in all, "
+                f"{sum(i['num_in_range'] for i in images)} within "
                 f'({self.eval_min_depth}, {self.eval_max_depth}) m, none '
                 'inside the network input. Check `gt_depth`, '
                 '`img_aug_matrix` and the evaluation depth range')
-        num_empty = sum(image['num_used'] == 0 for _, _, image in images)
+        num_empty = sum(image['num_used'] == 0 for image in images)
         if num_empty:
             print_log(
                 f'SurroundDepthMetric: {num_empty} of {len(images)} camera '
@@ -205,7 +206,7 @@ class SurroundDepthMetric(BaseMetric):
                 'without `object_speeds`); not reported',
                 logger='current')
         if not any(image['moving_objects']['median'] is not None
-                   for _, _, image in images):
+                   for image in images):
             print_log(
                 'SurroundDepthMetric: no GT point inside the box of an '
                 f'object faster than {self.moving_speed_thr} m/s; '

@@ -1,15 +1,19 @@
 """Vectorised ray casting of the synthetic world for cameras and LiDAR.
 
 Rays are intersected analytically with the ground (road at ``z = 0``,
-kerbed sidewalk blocks), oriented boxes and vertical cylinders (:class:`~.world.Primitives`). Each primitive is
-tested only against the rays of a window (a pixel rectangle for a camera, a
-set of azimuth columns for the LiDAR) that can reach it, so a frame costs a
-few tens of milliseconds. Surfaces are textured procedurally in world (or
+kerbed sidewalk blocks), oriented boxes and vertical cylinders
+(:class:`~.world.Primitives`). Each primitive is tested only against the
+rays of a window (a pixel rectangle for a camera, a set of azimuth columns
+for the LiDAR) that can reach it, front to back, so a frame costs a few tens
+of milliseconds. Surfaces are textured procedurally in world (or
 object) coordinates by ``textures.py`` and shaded Lambertian under a fixed
 sun, so a point looks the same from every camera and frame. Rays that hit
 nothing within ``max_range`` see the sky: no depth.
 
 Depth is the camera z coordinate (as nuScenes' projected LiDAR depth).
+
+Matrix products are written with ``np.einsum`` rather than ``@``: BLAS
+threads would oversubscribe the render processes.
 """
 from typing import Dict, List, Optional, Tuple, Union
 
@@ -36,9 +40,11 @@ def rotz(yaw: np.ndarray) -> np.ndarray:
     yaw = np.asarray(yaw, dtype=np.float64)
     c, s = np.cos(yaw), np.sin(yaw)
     z, o = np.zeros_like(yaw), np.ones_like(yaw)
-    return np.stack([np.stack([c, -s, z], -1),
-                     np.stack([s, c, z], -1),
-                     np.stack([z, z, o], -1)], -2)
+    return np.stack([
+        np.stack([c, -s, z], -1),
+        np.stack([s, c, z], -1),
+        np.stack([z, z, o], -1)
+    ], -2)
 
 
 def box_corners(centre: np.ndarray, half: np.ndarray,
@@ -53,7 +59,8 @@ def box_corners(centre: np.ndarray, half: np.ndarray,
         np.ndarray: (K, 8, 3) corners in the global frame.
     """
     signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1)
-                      for sz in (-1, 1)], dtype=np.float64)
+                      for sz in (-1, 1)],
+                     dtype=np.float64)
     local = signs[None] * half[:, None]
     return centre[:, None] + np.einsum('kij,knj->kni', rotz(yaw), local)
 
@@ -61,9 +68,12 @@ def box_corners(centre: np.ndarray, half: np.ndarray,
 def primitive_corners(prims: Primitives) -> np.ndarray:
     """Bounding-box corners of all boxes then all cylinders, (K + C, 8, 3)."""
     cyl_centre = np.concatenate(
-        [prims.cyl_centre, prims.cyl_z.mean(1, keepdims=True)], 1)
-    cyl_half = np.stack([prims.cyl_radius, prims.cyl_radius,
-                         0.5 * (prims.cyl_z[:, 1] - prims.cyl_z[:, 0])], 1)
+        [prims.cyl_centre,
+         prims.cyl_z.mean(1, keepdims=True)], 1)
+    cyl_half = np.stack([
+        prims.cyl_radius, prims.cyl_radius, 0.5 *
+        (prims.cyl_z[:, 1] - prims.cyl_z[:, 0])
+    ], 1)
     return np.concatenate([
         box_corners(prims.box_centre, prims.box_half, prims.box_yaw),
         box_corners(cyl_centre, cyl_half, np.zeros(prims.num_cylinders))
@@ -91,8 +101,8 @@ def _box_t(origin: np.ndarray, d: np.ndarray, centre: np.ndarray,
         dx, dy = c * d[0] + s * d[1], c * d[1] - s * d[0]
     t_lo, t_hi = None, None
     with np.errstate(divide='ignore', invalid='ignore'):
-        for o_, d_, h_ in ((ox, dx, half[0]), (oy, dy, half[1]),
-                           (o[2], d[2], half[2])):
+        for o_, d_, h_ in ((ox, dx, half[0]), (oy, dy, half[1]), (o[2], d[2],
+                                                                  half[2])):
             inv = 1.0 / d_
             ta = (-h_ - o_) * inv
             tb = (h_ - o_) * inv
@@ -201,10 +211,14 @@ def cast_ground(origin: np.ndarray, d: np.ndarray,
     return dict(t=t, kind=kind, index=index)
 
 
-def cast(prims: Primitives, origin: np.ndarray, dirs: np.ndarray,
-         windows: List[Optional[Window]], max_range: float,
-         own_masks: Optional[Dict[int, np.ndarray]] = None
-         ) -> Dict[str, np.ndarray]:
+def cast(
+    prims: Primitives,
+    origin: np.ndarray,
+    dirs: np.ndarray,
+    windows: List[Optional[Window]],
+    max_range: float,
+    own_masks: Optional[Dict[int,
+                             np.ndarray]] = None) -> Dict[str, np.ndarray]:
     """Find the first surface along every ray.
 
     Primitives are visited front to back; one whose bounding sphere lies
@@ -267,8 +281,8 @@ def cast(prims: Primitives, origin: np.ndarray, dirs: np.ndarray,
             full[live] = t
             t = full
         if own:
-            mask = own_masks.setdefault(int(instance[k]),
-                                        np.zeros(shape, bool))
+            mask = own_masks.setdefault(
+                int(instance[k]), np.zeros(shape, bool))
             mask[rows, cols] |= np.isfinite(t)
         closer = t < sub_best
         if not closer.any():
@@ -299,11 +313,15 @@ def surface(prims: Primitives, origin: np.ndarray, dirs: np.ndarray,
     t, kind, index = hits['t'], hits['kind'], hits['index']
     m = len(t)
     point = origin + t[:, None] * dirs
-    out = dict(point=point, normal=np.tile([0.0, 0.0, 1.0], (m, 1)),
-               material=np.full(m, MAT_ROAD, np.int64),
-               seed=np.full(m, prims.ground_seed, np.int64),
-               instance=np.zeros(m, np.int64), uv=point[:, :2].copy(),
-               height=point[:, 2].copy(), face=np.full(m, 2, np.int64))
+    out = dict(
+        point=point,
+        normal=np.tile([0.0, 0.0, 1.0], (m, 1)),
+        material=np.full(m, MAT_ROAD, np.int64),
+        seed=np.full(m, prims.ground_seed, np.int64),
+        instance=np.zeros(m, np.int64),
+        uv=point[:, :2].copy(),
+        height=point[:, 2].copy(),
+        face=np.full(m, 2, np.int64))
     out['material'][(kind == KIND_TOP) | (kind == KIND_KERB)] = MAT_BLOCK
     sel = np.nonzero(kind == KIND_KERB)[0]
     if len(sel):
@@ -313,8 +331,8 @@ def surface(prims: Primitives, origin: np.ndarray, dirs: np.ndarray,
         normal[np.arange(len(sel)), axis] = np.where(code % 2 == 0, 1.0, -1.0)
         out['normal'][sel] = normal
         out['uv'][sel] = np.stack(
-            [np.where(axis == 0, point[sel, 1], point[sel, 0]),
-             point[sel, 2]], 1)
+            [np.where(axis == 0, point[sel, 1], point[sel, 0]), point[sel, 2]],
+            1)
         out['face'][sel] = 0
     sel = np.nonzero(kind == KIND_BOX)[0]
     if len(sel):
@@ -377,27 +395,26 @@ def camera_windows(prims: Primitives, origin: np.ndarray,
         list: per primitive ``(row slice, col slice)`` or None (culled).
     """
     corners = primitive_corners(prims)
-    cam = (corners - origin) @ world_from_cam
+    cam = np.einsum('knj,ji->kni', corners - origin, world_from_cam)
     z = cam[..., 2]
     dist = np.linalg.norm(corners.mean(1) - origin, axis=1)
     radius = np.linalg.norm(corners[:, 0] - corners[:, 7], axis=1) / 2
-    with np.errstate(divide='ignore', invalid='ignore'):
-        u = cam2img[0, 0] * cam[..., 0] / z + cam2img[0, 2]
-        v = cam2img[1, 1] * cam[..., 1] / z + cam2img[1, 2]
-    windows: List[Optional[Window]] = []
-    for k in range(len(corners)):
-        if z[k].max() <= NEAR or dist[k] - radius[k] > max_range:
-            windows.append(None)
-        elif z[k].min() <= NEAR:
-            windows.append((slice(None), slice(None)))
-        else:
-            c0 = max(0, int(np.floor(u[k].min())))
-            c1 = min(width, int(np.ceil(u[k].max())) + 1)
-            r0 = max(0, int(np.floor(v[k].min())))
-            r1 = min(height, int(np.ceil(v[k].max())) + 1)
-            windows.append((slice(r0, r1), slice(c0, c1)) if (
-                c0 < c1 and r0 < r1) else None)
-    return windows
+    zc = np.maximum(z, NEAR)
+    u = cam2img[0, 0] * cam[..., 0] / zc + cam2img[0, 2]
+    v = cam2img[1, 1] * cam[..., 1] / zc + cam2img[1, 2]
+    culled = (z.max(1) <= NEAR) | (dist - radius > max_range)
+    whole = z.min(1) <= NEAR
+    c0 = np.clip(np.floor(u.min(1)), 0, width).astype(int)
+    c1 = np.clip(np.ceil(u.max(1)) + 1, 0, width).astype(int)
+    r0 = np.clip(np.floor(v.min(1)), 0, height).astype(int)
+    r1 = np.clip(np.ceil(v.max(1)) + 1, 0, height).astype(int)
+    c0[whole], r0[whole], c1[whole], r1[whole] = 0, 0, width, height
+    culled |= (c0 >= c1) | (r0 >= r1)
+    return [
+        None if cull else (slice(a, b), slice(c, d))
+        for cull, a, b, c, d in zip(culled.tolist(), r0.tolist(), r1.tolist(),
+                                    c0.tolist(), c1.tolist())
+    ]
 
 
 def shade(surf: Dict[str, np.ndarray], dirs: np.ndarray,
@@ -417,12 +434,16 @@ def shade(surf: Dict[str, np.ndarray], dirs: np.ndarray,
     cos_view = np.abs(np.sum(unit * surf['normal'], 1))
     fp = footprint / np.maximum(cos_view, 0.2)
     base = albedo(surf, fp)
-    light = AMBIENT + (1 - AMBIENT) * np.maximum(surf['normal'] @ SUN, 0.0)
+    light = AMBIENT + (1 - AMBIENT) * np.maximum(
+        np.einsum('mj,j->m', surf['normal'], SUN), 0.0)
     return base * light[:, None]
 
 
-def render_camera(prims: Primitives, world_from_cam: np.ndarray,
-                  cam2img: np.ndarray, height: int, width: int,
+def render_camera(prims: Primitives,
+                  world_from_cam: np.ndarray,
+                  cam2img: np.ndarray,
+                  height: int,
+                  width: int,
                   own_counts: bool = False) -> Dict[str, np.ndarray]:
     """Render one camera image with its dense depth and instance ids.
 
@@ -441,29 +462,33 @@ def render_camera(prims: Primitives, world_from_cam: np.ndarray,
     """
     rot, origin = world_from_cam[:3, :3], world_from_cam[:3, 3]
     v, u = np.mgrid[0:height, 0:width].astype(np.float64)
-    pix = np.stack([u, v, np.ones_like(u)], -1)
-    dirs_cam = pix @ np.linalg.inv(cam2img).T
-    dirs = dirs_cam @ rot.T
+    # Pixel centres at integer (u, v); unit z so that t is the depth.
+    y = (v - cam2img[1, 2]) / cam2img[1, 1]
+    x = (u - cam2img[0, 2] - cam2img[0, 1] * y) / cam2img[0, 0]
+    dirs = np.einsum('hwj,ij->hwi', np.stack([x, y, np.ones_like(x)], -1), rot)
     windows = camera_windows(prims, origin, rot, cam2img, height, width,
                              CAMERA_MAX_RANGE)
     masks: Optional[Dict[int, np.ndarray]] = {} if own_counts else None
     hits = cast(prims, origin, dirs, windows, CAMERA_MAX_RANGE, masks)
     t = hits['t']
     hit = np.isfinite(t)
-    rgb = sky(dirs.reshape(-1, 3)).reshape(height, width, 3)
+    rgb = np.zeros((height, width, 3))
+    rgb[~hit] = sky(dirs[~hit])
     flat = np.nonzero(hit.ravel())[0]
     d = dirs.reshape(-1, 3)[flat]
-    surf = surface(prims, origin, d,
-                   {k: val.ravel()[flat]
-                    for k, val in hits.items()})
+    surf = surface(prims, origin, d, {
+        k: val.ravel()[flat]
+        for k, val in hits.items()
+    })
     focal = 0.5 * (cam2img[0, 0] + cam2img[1, 1])
     colour = shade(surf, d, t.ravel()[flat] / focal)
     rgb.reshape(-1, 3)[flat] = colour
     instance = np.zeros(height * width, np.int64)
     instance[flat] = surf['instance']
-    out = dict(rgb=np.round(np.clip(rgb, 0, 1) * 255).astype(np.uint8),
-               depth=np.where(hit, t, 0.0).astype(np.float32),
-               instance=instance.reshape(height, width))
+    out = dict(
+        rgb=np.round(np.clip(rgb, 0, 1) * 255).astype(np.uint8),
+        depth=np.where(hit, t, 0.0).astype(np.float32),
+        instance=instance.reshape(height, width))
     if own_counts:
         out['own'] = {k: int(m.sum()) for k, m in masks.items()}
     return out
@@ -476,18 +501,24 @@ def lidar_directions(azimuth_steps: int = LIDAR_AZIMUTH_STEPS) -> np.ndarray:
     """
     az = -np.pi + 2 * np.pi * (np.arange(azimuth_steps) + 0.5) / azimuth_steps
     el = LIDAR_ELEVATIONS[:, None]
-    return np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az),
-                     np.sin(el) * np.ones_like(az)], -1)
+    return np.stack([
+        np.cos(el) * np.cos(az),
+        np.cos(el) * np.sin(az),
+        np.sin(el) * np.ones_like(az)
+    ], -1)
 
 
-def lidar_windows(prims: Primitives, origin: np.ndarray,
-                  column_azimuth: np.ndarray,
+def lidar_windows(prims: Primitives, origin: np.ndarray, azimuth0: float,
+                  azimuth_steps: int,
                   max_range: float) -> List[Optional[Window]]:
     """Azimuth columns that may see each primitive.
 
     Args:
         prims (Primitives): the scene. origin (np.ndarray): (3,).
-        column_azimuth (np.ndarray): (A,) global azimuth of each column.
+        azimuth0 (float): global azimuth of column 0; column ``j`` looks
+            at ``azimuth0 + 2 pi j / azimuth_steps`` (to within the
+            sensor's tilt, covered by a margin).
+        azimuth_steps (int): number of columns.
         max_range (float): culling range.
 
     Returns:
@@ -497,28 +528,32 @@ def lidar_windows(prims: Primitives, origin: np.ndarray,
     rel = corners[..., :2] - origin[:2]
     centre = rel.mean(1)
     dist = np.linalg.norm(centre, axis=1)
-    radius = np.linalg.norm(rel[:, 0] - rel[:, 7], axis=1) / 2
+    radius = np.linalg.norm(corners[:, 0] - corners[:, 7], axis=1) / 2
     az_c = np.arctan2(centre[:, 1], centre[:, 0])
     az = np.arctan2(rel[..., 1], rel[..., 0]) - az_c[:, None]
     az = np.mod(az + np.pi, 2 * np.pi) - np.pi
     margin = np.deg2rad(1.5)
-    lo, hi = az.min(1) - margin, az.max(1) + margin
+    step = 2 * np.pi / azimuth_steps
+    j0 = np.floor((az_c + az.min(1) - margin - azimuth0) / step).astype(int)
+    j1 = np.ceil((az_c + az.max(1) + margin - azimuth0) / step).astype(int)
+    culled = (dist - radius > max_range).tolist()
+    whole = ((dist <= radius) | (j1 - j0 + 1 >= azimuth_steps) |
+             (az.max(1) - az.min(1) > np.pi)).tolist()
     windows: List[Optional[Window]] = []
-    for k in range(len(corners)):
-        if dist[k] - radius[k] > max_range:
+    for k, (a, b) in enumerate(zip(j0.tolist(), j1.tolist())):
+        if culled[k]:
             windows.append(None)
-        elif dist[k] <= radius[k] or hi[k] - lo[k] > np.pi:
+        elif whole[k]:
             windows.append((slice(None), slice(None)))
         else:
-            da = np.mod(column_azimuth - az_c[k] + np.pi, 2 * np.pi) - np.pi
-            cols = np.nonzero((da >= lo[k]) & (da <= hi[k]))[0]
-            windows.append((slice(None), cols) if len(cols) else None)
+            windows.append((slice(None), np.arange(a, b + 1) % azimuth_steps))
     return windows
 
 
-def render_lidar(prims: Primitives, world_from_lidar: np.ndarray,
-                 azimuth_steps: int = LIDAR_AZIMUTH_STEPS
-                 ) -> Dict[str, np.ndarray]:
+def render_lidar(
+        prims: Primitives,
+        world_from_lidar: np.ndarray,
+        azimuth_steps: int = LIDAR_AZIMUTH_STEPS) -> Dict[str, np.ndarray]:
     """Cast one LiDAR sweep (all beams at the same instant).
 
     Args:
@@ -532,10 +567,11 @@ def render_lidar(prims: Primitives, world_from_lidar: np.ndarray,
     """
     rot, origin = world_from_lidar[:3, :3], world_from_lidar[:3, 3]
     local = lidar_directions(azimuth_steps)
-    dirs = local @ rot.T
-    mid = dirs[len(LIDAR_ELEVATIONS) // 2]
-    column_azimuth = np.arctan2(mid[:, 1], mid[:, 0])
-    windows = lidar_windows(prims, origin, column_azimuth, LIDAR_MAX_RANGE)
+    dirs = np.einsum('raj,ij->rai', local, rot)
+    azimuth0 = np.arctan2(local[0, 0, 1], local[0, 0, 0]) + np.arctan2(
+        rot[1, 0], rot[0, 0])
+    windows = lidar_windows(prims, origin, azimuth0, azimuth_steps,
+                            LIDAR_MAX_RANGE)
     hits = cast(prims, origin, dirs, windows, LIDAR_MAX_RANGE)
     # Column-major order, as a spinning sensor reports its firings.
     order = np.nonzero(np.isfinite(hits['t']).T.ravel())[0]
@@ -545,10 +581,13 @@ def render_lidar(prims: Primitives, world_from_lidar: np.ndarray,
     d = dirs[ring, col]
     surf = surface(prims, origin, d, sel)
     cos_inc = np.abs(np.sum(d * surf['normal'], 1))
-    reflect = albedo(surf, 0.003 * sel['t']).mean(1)
+    # Reflectivity from the albedo at a coarse level of detail (cheap).
+    reflect = albedo(surf, np.maximum(0.003 * sel['t'], 0.3)).mean(1)
     intensity = np.clip(255 * reflect * (0.25 + 0.75 * cos_inc), 0, 255)
     xyz = sel['t'][:, None] * local[ring, col]
     points = np.concatenate(
         [xyz, intensity[:, None], ring[:, None].astype(np.float64)], 1)
-    return dict(points=points.astype(np.float32), points_global=surf['point'],
-                instance=surf['instance'])
+    return dict(
+        points=points.astype(np.float32),
+        points_global=surf['point'],
+        instance=surf['instance'])

@@ -15,7 +15,8 @@ from .world import (BLOCK_PITCH, LANE_WIDTH, MAT_BLOCK, MAT_BUILDING,
                     MAT_CAR_BODY, MAT_CAR_CABIN, MAT_PEDESTRIAN, MAT_POLE,
                     MAT_ROAD, ROAD_HALF_WIDTH)
 
-_M32 = 0xFFFFFFFF
+_MASK = 511
+_TABLE = np.random.default_rng(20180801).random((_MASK + 1, _MASK + 1))
 FACADES = np.array([[0.72, 0.66, 0.58], [0.62, 0.52, 0.46], [0.80, 0.78, 0.72],
                     [0.55, 0.58, 0.62], [0.70, 0.56, 0.42], [0.50, 0.44, 0.40],
                     [0.78, 0.72, 0.62], [0.60, 0.64, 0.56]])
@@ -23,32 +24,40 @@ PAINTS = np.array([[0.75, 0.10, 0.10], [0.10, 0.22, 0.60], [0.88, 0.88, 0.86],
                    [0.08, 0.08, 0.09], [0.62, 0.63, 0.66], [0.20, 0.45, 0.25],
                    [0.85, 0.65, 0.12], [0.40, 0.22, 0.12]])
 CLOTHES = np.array([[0.15, 0.20, 0.45], [0.55, 0.12, 0.15], [0.85, 0.85, 0.80],
-                    [0.12, 0.12, 0.12], [0.30, 0.50, 0.30], [0.80, 0.55, 0.20]])
+                    [0.12, 0.12, 0.12], [0.30, 0.50, 0.30], [0.80, 0.55,
+                                                             0.20]])
 SKIN = np.array([0.80, 0.62, 0.50])
 SKY_HORIZON = np.array([0.78, 0.84, 0.90])
 SKY_ZENITH = np.array([0.38, 0.56, 0.84])
 
 
 def hash01(ix: np.ndarray, iy: np.ndarray, seed: np.ndarray) -> np.ndarray:
-    """Deterministic hash of integer lattice points to [0, 1)."""
-    h = (ix.astype(np.int64) * 374761393 + iy.astype(np.int64) * 668265263 +
-         np.asarray(seed, np.int64) * 144665) & _M32
-    h = ((h ^ (h >> 13)) * 1274126177) & _M32
-    h = h ^ (h >> 16)
-    return h.astype(np.float64) / 2**32
+    """Pseudo-random value in [0, 1) of integer lattice points.
+
+    A fixed random table indexed by the lattice point shifted by a
+    seed-dependent offset (the pattern repeats every 512 cells).
+    """
+    seed = np.asarray(seed, np.int64)
+    sx = (seed * 40503) >> 3
+    sy = (seed * 69069) >> 5
+    return _TABLE[(ix.astype(np.int64) + sx) & _MASK,
+                  (iy.astype(np.int64) + sy) & _MASK]
 
 
 def value_noise(u: np.ndarray, v: np.ndarray, seed: np.ndarray) -> np.ndarray:
     """Smooth lattice value noise in [0, 1] with unit cell size."""
-    iu, iv = np.floor(u), np.floor(v)
-    fu, fv = u - iu, v - iv
+    fu, fv = np.floor(u), np.floor(v)
+    iu, iv = fu.astype(np.int64), fv.astype(np.int64)
+    fu, fv = u - fu, v - fv
     su, sv = fu * fu * (3 - 2 * fu), fv * fv * (3 - 2 * fv)
-    n00 = hash01(iu, iv, seed)
-    n10 = hash01(iu + 1, iv, seed)
-    n01 = hash01(iu, iv + 1, seed)
-    n11 = hash01(iu + 1, iv + 1, seed)
-    return (n00 * (1 - su) + n10 * su) * (1 - sv) + (n01 *
-                                                     (1 - su) + n11 * su) * sv
+    seed = np.asarray(seed, np.int64)
+    iu = iu + ((seed * 40503) >> 3)
+    iv = iv + ((seed * 69069) >> 5)
+    i0, i1 = iu & _MASK, (iu + 1) & _MASK
+    j0, j1 = iv & _MASK, (iv + 1) & _MASK
+    n00, n10 = _TABLE[i0, j0], _TABLE[i1, j0]
+    n01, n11 = _TABLE[i0, j1], _TABLE[i1, j1]
+    return (n00 + (n10 - n00) * su) * (1 - sv) + (n01 + (n11 - n01) * su) * sv
 
 
 def fbm(uv: np.ndarray, seed: np.ndarray, freqs: Sequence[float],
@@ -78,8 +87,8 @@ def fbm(uv: np.ndarray, seed: np.ndarray, freqs: Sequence[float],
 
 
 def stripes(coord: np.ndarray, period: Optional[Union[float, np.ndarray]],
-            width: Union[float, np.ndarray],
-            footprint: np.ndarray) -> np.ndarray:
+            width: Union[float,
+                         np.ndarray], footprint: np.ndarray) -> np.ndarray:
     """Anti-aliased coverage of stripes of ``width`` every ``period`` m.
 
     Stripes are centred on multiples of ``period``; ``period=None`` gives a
@@ -105,20 +114,20 @@ def _road(uv: np.ndarray, seed: np.ndarray, fp: np.ndarray) -> np.ndarray:
     on_y = np.abs(gx) < ROAD_HALF_WIDTH
     white = np.zeros(len(uv))
     yellow = np.zeros(len(uv))
-    for lat, along, cross, on in ((gy, x, gx, on_x & ~on_y),
-                                  (gx, y, gy, on_y & ~on_x)):
+    for lat, along, cross, on in ((gy, x, gx, on_x & ~on_y), (gx, y, gy,
+                                                              on_y & ~on_x)):
         alat = np.abs(lat)
-        yellow = np.maximum(yellow, on * stripes(alat - 0.12, None, 0.12,
-                                                 fp))
+        yellow = np.maximum(yellow, on * stripes(alat - 0.12, None, 0.12, fp))
         dash = stripes(along, 9.0, 3.0, fp)
-        white = np.maximum(white, on * dash * stripes(
-            alat - LANE_WIDTH, None, 0.14, fp))
-        white = np.maximum(white, on * stripes(alat - 2 * LANE_WIDTH, None,
-                                               0.16, fp))
-        zebra = (np.abs(cross) > ROAD_HALF_WIDTH + 0.5) & (
-            np.abs(cross) < ROAD_HALF_WIDTH + 3.5) & (alat < 2 * LANE_WIDTH)
-        white = np.maximum(white, on * zebra * stripes(lat + 0.3, 1.2, 0.6,
-                                                       fp))
+        white = np.maximum(
+            white, on * dash * stripes(alat - LANE_WIDTH, None, 0.14, fp))
+        white = np.maximum(white,
+                           on * stripes(alat - 2 * LANE_WIDTH, None, 0.16, fp))
+        zebra = (np.abs(cross) > ROAD_HALF_WIDTH +
+                 0.5) & (np.abs(cross) < ROAD_HALF_WIDTH + 3.5) & (
+                     alat < 2 * LANE_WIDTH)
+        white = np.maximum(white,
+                           on * zebra * stripes(lat + 0.3, 1.2, 0.6, fp))
     paint = 0.82 + fbm(uv, seed + 5, (3.0, 12.0), (0.1, 0.08), fp)
     colour = colour * (1 - white[:, None]) + white[:, None] * paint[:, None]
     colour = colour * (1 - yellow[:, None]) + yellow[:, None] * (
@@ -129,13 +138,13 @@ def _road(uv: np.ndarray, seed: np.ndarray, fp: np.ndarray) -> np.ndarray:
 def _tiles(uv: np.ndarray, seed: np.ndarray, fp: np.ndarray,
            size: float) -> np.ndarray:
     """Paving: per-tile tone, grout lines and fine noise, (M,) grey."""
-    tone = 0.5 + 0.18 * hash01(np.floor(uv[:, 0] / size),
-                               np.floor(uv[:, 1] / size), seed)
+    tone = 0.5 + 0.18 * hash01(
+        np.floor(uv[:, 0] / size), np.floor(uv[:, 1] / size), seed)
     # A tile's tone is a step; fade it to the mean where tiles are sub-pixel.
     w = np.clip(2.0 - 4.0 * fp / size, 0.0, 1.0)
     tone = 0.59 * (1 - w) + tone * w
-    grout = np.maximum(stripes(uv[:, 0], size, 0.03, fp),
-                       stripes(uv[:, 1], size, 0.03, fp))
+    grout = np.maximum(
+        stripes(uv[:, 0], size, 0.03, fp), stripes(uv[:, 1], size, 0.03, fp))
     grout = grout * np.clip(2.0 - 8.0 * fp / size, 0.0, 1.0)
     tone = tone * (1 - 0.45 * grout)
     return tone + fbm(uv, seed, (1.5, 6.0, 24.0), (0.1, 0.1, 0.08), fp)
@@ -153,8 +162,8 @@ def _building(surf: Dict[str, np.ndarray], fp: np.ndarray) -> np.ndarray:
     wrow = stripes(height - 0.5 * floor_h - 0.2, floor_h, 0.5 * floor_h, fp)
     wcol = stripes(uv[:, 0], col_w, 0.55 * col_w, fp)
     window = wrow * wcol * (height > 1.5)
-    glass = (0.14 + 0.16 * hash01(np.floor(uv[:, 0] / col_w),
-                                  np.floor(height / floor_h), seed + 1))
+    glass = (0.14 + 0.16 * hash01(
+        np.floor(uv[:, 0] / col_w), np.floor(height / floor_h), seed + 1))
     glass = glass[:, None] * np.array([0.9, 1.0, 1.15])
     colour = colour * (1 - window[:, None]) + glass * window[:, None]
     roof = (0.3 + fbm(uv, seed, (0.5, 2.0, 8.0), (0.15, 0.15, 0.1), fp))
@@ -199,26 +208,31 @@ def albedo(surf: Dict[str, np.ndarray], footprint: np.ndarray) -> np.ndarray:
     mat = surf['material']
     out = np.zeros((len(mat), 3))
     groups = {
-        MAT_ROAD: lambda s, f: _road(s['uv'], s['seed'], f),
-        MAT_BLOCK: lambda s, f: np.where(
+        MAT_ROAD:
+        lambda s, f: _road(s['uv'], s['seed'], f),
+        MAT_BLOCK:
+        lambda s, f: np.where(
             (s['face'] == 2)[:, None],
             _tiles(s['uv'], s['seed'], f, 0.6)[:, None] * np.array(
                 [1.0, 0.97, 0.92]),
             (0.72 + fbm(s['uv'], s['seed'], (2.0, 8.0, 32.0),
                         (0.1, 0.1, 0.06), f))[:, None] * np.ones(3)),
-        MAT_BUILDING: _building,
-        MAT_POLE: lambda s, f: (0.45 + fbm(s['uv'], s['seed'],
-                                           (1.0, 4.0, 16.0),
-                                           (0.15, 0.1, 0.08), f))[:, None] *
-        np.array([0.95, 1.0, 1.05]),
-        MAT_CAR_BODY: lambda s, f: _car(s, f, np.zeros(len(f), bool)),
-        MAT_CAR_CABIN: lambda s, f: _car(s, f, np.ones(len(f), bool)),
-        MAT_PEDESTRIAN: _pedestrian,
+        MAT_BUILDING:
+        _building,
+        MAT_POLE:
+        lambda s, f: (0.45 + fbm(s['uv'], s['seed'], (1.0, 4.0, 16.0), (
+            0.15, 0.1, 0.08), f))[:, None] * np.array([0.95, 1.0, 1.05]),
+        MAT_CAR_BODY:
+        lambda s, f: _car(s, f, np.zeros(len(f), bool)),
+        MAT_CAR_CABIN:
+        lambda s, f: _car(s, f, np.ones(len(f), bool)),
+        MAT_PEDESTRIAN:
+        _pedestrian,
     }
     for material, fn in groups.items():
         sel = np.nonzero(mat == material)[0]
         if len(sel):
-            sub = {k: v[sel] for k, v in surf.items()}
+            sub = {k: surf[k][sel] for k in ('uv', 'seed', 'face', 'height')}
             out[sel] = fn(sub, footprint[sel])
     return np.clip(out, 0.0, 1.0)
 

@@ -96,6 +96,7 @@ class Primitives:
             bottom and top z. cyl_radius (np.ndarray): (C,). cyl_yaw
             (np.ndarray): (C,) texture orientation. cyl_material, cyl_seed,
             cyl_instance: (C,) int arrays.
+        ground_seed (int): texture seed of the road and the sidewalks.
     """
     box_centre: np.ndarray
     box_half: np.ndarray
@@ -147,8 +148,8 @@ class EgoPath:
         window = max(1, int(round(15.0 / ds)))
         kernel = np.ones(window) / window
         slow = np.clip(
-            np.convolve(curved.astype(np.float64), kernel, mode='same') * 2,
-            0, 1)
+            np.convolve(curved.astype(np.float64), kernel, mode='same') * 2, 0,
+            1)
         self.speed = cruise - (cruise - turn_speed) * slow
         dt = step / (0.5 * (self.speed[1:] + self.speed[:-1]))
         self.t = np.concatenate([[0.0], np.cumsum(dt)])
@@ -170,9 +171,10 @@ class EgoPath:
                              f'[0, {self.t[-1]:.2f}] s')
         x = np.interp(t, self.t, self.xy[:, 0])
         y = np.interp(t, self.t, self.xy[:, 1])
-        return dict(xy=np.stack([x, y], axis=-1),
-                    yaw=np.interp(t, self.t, self.yaw),
-                    speed=np.interp(t, self.t, self.speed))
+        return dict(
+            xy=np.stack([x, y], axis=-1),
+            yaw=np.interp(t, self.t, self.yaw),
+            speed=np.interp(t, self.t, self.speed))
 
 
 @dataclass
@@ -201,19 +203,19 @@ class World:
             c, s = np.cos(actor.yaw), np.sin(actor.yaw)
             if actor.kind == CAR:
                 body_top = 0.6 * h
-                boxes.append((xy[0], xy[1], 0.5 * (0.15 + body_top),
-                              0.5 * length, 0.5 * w, 0.5 * (body_top - 0.15),
-                              actor.yaw, MAT_CAR_BODY, actor.seed,
-                              actor.index))
+                boxes.append(
+                    (xy[0], xy[1], 0.5 * (0.15 + body_top), 0.5 * length,
+                     0.5 * w, 0.5 * (body_top - 0.15), actor.yaw, MAT_CAR_BODY,
+                     actor.seed, actor.index))
                 back = -0.08 * length
-                boxes.append((xy[0] + c * back, xy[1] + s * back,
-                              0.5 * (body_top + h), 0.275 * length,
-                              0.44 * w, 0.5 * (h - body_top), actor.yaw,
-                              MAT_CAR_CABIN, actor.seed, actor.index))
+                boxes.append(
+                    (xy[0] + c * back, xy[1] + s * back, 0.5 * (body_top + h),
+                     0.275 * length, 0.44 * w, 0.5 * (h - body_top), actor.yaw,
+                     MAT_CAR_CABIN, actor.seed, actor.index))
             else:
-                cyls.append((xy[0], xy[1], 0.0, h, 0.5 * min(w, length),
-                             actor.yaw, MAT_PEDESTRIAN, actor.seed,
-                             actor.index))
+                cyls.append(
+                    (xy[0], xy[1], 0.0, h, 0.5 * min(w, length), actor.yaw,
+                     MAT_PEDESTRIAN, actor.seed, actor.index))
         st = self.static
         if boxes:
             b = np.array(boxes, dtype=np.float64)
@@ -325,17 +327,23 @@ def _rects_overlap(c1: np.ndarray, yaw1: np.ndarray, half1: np.ndarray,
     Returns:
         np.ndarray: (T,) bool, True where the (grown) rectangles overlap.
     """
-    axes1 = np.stack([np.stack([np.cos(yaw1), np.sin(yaw1)], -1),
-                      np.stack([-np.sin(yaw1), np.cos(yaw1)], -1)], 1)
-    axes2 = np.stack([np.stack([np.cos(yaw2), np.sin(yaw2)], -1),
-                      np.stack([-np.sin(yaw2), np.cos(yaw2)], -1)], 1)
+    axes1 = np.stack([
+        np.stack([np.cos(yaw1), np.sin(yaw1)], -1),
+        np.stack([-np.sin(yaw1), np.cos(yaw1)], -1)
+    ], 1)
+    axes2 = np.stack([
+        np.stack([np.cos(yaw2), np.sin(yaw2)], -1),
+        np.stack([-np.sin(yaw2), np.cos(yaw2)], -1)
+    ], 1)
     d = c2 - c1
     overlap = np.ones(len(c1), bool)
     for axis in np.concatenate([axes1, axes2], 1).transpose(1, 0, 2):
-        r1 = (half1[0] * np.abs(np.sum(axes1[:, 0] * axis, -1)) +
-              half1[1] * np.abs(np.sum(axes1[:, 1] * axis, -1)))
-        r2 = (half2[0] * np.abs(np.sum(axes2[:, 0] * axis, -1)) +
-              half2[1] * np.abs(np.sum(axes2[:, 1] * axis, -1)))
+        r1 = (
+            half1[0] * np.abs(np.sum(axes1[:, 0] * axis, -1)) +
+            half1[1] * np.abs(np.sum(axes1[:, 1] * axis, -1)))
+        r2 = (
+            half2[0] * np.abs(np.sum(axes2[:, 0] * axis, -1)) +
+            half2[1] * np.abs(np.sum(axes2[:, 1] * axis, -1)))
         overlap &= np.abs(np.sum(d * axis, -1)) <= r1 + r2 + margin
     return overlap
 
@@ -353,8 +361,8 @@ def _road_lines(xy: np.ndarray) -> List[Tuple[int, int]]:
 
 def _make_car(rng: np.random.Generator, xy: np.ndarray, yaw: float,
               velocity: np.ndarray) -> Actor:
-    size = (rng.uniform(1.7, 2.0), rng.uniform(4.0, 4.9),
-            rng.uniform(1.45, 1.8))
+    size = (rng.uniform(1.7, 2.0), rng.uniform(4.0,
+                                               4.9), rng.uniform(1.45, 1.8))
     return Actor(CAR, size, np.asarray(xy, float), np.asarray(velocity, float),
                  float(yaw), int(rng.integers(1, 2**31 - 1)))
 
@@ -386,8 +394,9 @@ def _spawn_actors(rng: np.random.Generator, ego: EgoPath,
     candidates: List[Actor] = []
     for axis, index in lines:
         direction, origin = _lane_frame(axis, index)
-        along = (ego_xy - origin) @ direction
-        lateral = (ego_xy - origin) @ np.array([-direction[1], direction[0]])
+        rel = ego_xy - origin
+        along = rel[:, 0] * direction[0] + rel[:, 1] * direction[1]
+        lateral = rel[:, 1] * direction[0] - rel[:, 0] * direction[1]
         on = np.abs(lateral) < ROAD_HALF_WIDTH
         lo, hi = along[on].min() - 80.0, along[on].max() + 80.0
         # Parked cars along both parking lanes, away from intersections.
@@ -456,8 +465,9 @@ def _spawn_actors(rng: np.random.Generator, ego: EgoPath,
             continue
         yaw = np.full(len(t), actor.yaw)
         half = np.array([actor.size[1], actor.size[0]]) / 2
-        if np.any(_rects_overlap(ego_c, pose['yaw'], ego_half, xy, yaw, half,
-                                 1.0)):
+        if np.any(
+                _rects_overlap(ego_c, pose['yaw'], ego_half, xy, yaw, half,
+                               1.0)):
             continue
         clash = False
         for other in kept:
@@ -503,17 +513,18 @@ def _spawn_static(rng: np.random.Generator, route: np.ndarray) -> Primitives:
                 while a < inner - 6.0:
                     width = min(rng.uniform(8.0, 25.0), inner - a)
                     depth = rng.uniform(8.0, 18.0)
-                    height = rng.choice([rng.uniform(5.0, 12.0),
-                                         rng.uniform(12.0, 40.0)])
+                    height = rng.choice(
+                        [rng.uniform(5.0, 12.0),
+                         rng.uniform(12.0, 40.0)])
                     setback = SIDEWALK_WIDTH + rng.uniform(0.0, 2.5)
-                    mid = c + (a + width / 2) * along_v + (
-                        inner - setback - depth / 2) * out_v
+                    mid = c + (a + width / 2) * along_v + (inner - setback -
+                                                           depth / 2) * out_v
                     half_x, half_y = (width / 2, depth / 2) if k % 2 == 0 \
                         else (depth / 2, width / 2)
-                    boxes.append((mid[0], mid[1],
-                                  KERB_HEIGHT + height / 2, half_x, half_y,
-                                  height / 2, 0.0, MAT_BUILDING,
-                                  int(rng.integers(1, 2**31 - 1))))
+                    boxes.append(
+                        (mid[0], mid[1], KERB_HEIGHT + height / 2, half_x,
+                         half_y, height / 2, 0.0, MAT_BUILDING,
+                         int(rng.integers(1, 2**31 - 1))))
                     a += width + rng.uniform(0.0, 7.0)
                 # Poles along the kerb.
                 a = -inner + rng.uniform(3.0, 12.0)
@@ -527,11 +538,18 @@ def _spawn_static(rng: np.random.Generator, route: np.ndarray) -> Primitives:
     b = np.array(boxes, dtype=np.float64).reshape(-1, 9)
     cy = np.array(cyls, dtype=np.float64).reshape(-1, 8)
     return Primitives(
-        box_centre=b[:, 0:3], box_half=b[:, 3:6], box_yaw=b[:, 6],
-        box_material=b[:, 7].astype(int), box_seed=b[:, 8].astype(int),
-        box_instance=np.zeros(len(b), int), cyl_centre=cy[:, 0:2],
-        cyl_z=cy[:, 2:4], cyl_radius=cy[:, 4], cyl_yaw=cy[:, 5],
-        cyl_material=cy[:, 6].astype(int), cyl_seed=cy[:, 7].astype(int),
+        box_centre=b[:, 0:3],
+        box_half=b[:, 3:6],
+        box_yaw=b[:, 6],
+        box_material=b[:, 7].astype(int),
+        box_seed=b[:, 8].astype(int),
+        box_instance=np.zeros(len(b), int),
+        cyl_centre=cy[:, 0:2],
+        cyl_z=cy[:, 2:4],
+        cyl_radius=cy[:, 4],
+        cyl_yaw=cy[:, 5],
+        cyl_material=cy[:, 6].astype(int),
+        cyl_seed=cy[:, 7].astype(int),
         cyl_instance=np.zeros(len(cy), int))
 
 
@@ -556,5 +574,9 @@ def build_world(seed: int, scene_index: int, duration: float) -> World:
     route = ego.pose(np.linspace(0.0, duration, 50))['xy']
     static = _spawn_static(rng, route)
     actors = _spawn_actors(rng, ego, duration)
-    return World(static=static, actors=actors, ego=ego, duration=duration,
-                 seed=int(rng.integers(1, 2**31 - 1)))
+    return World(
+        static=static,
+        actors=actors,
+        ego=ego,
+        duration=duration,
+        seed=int(rng.integers(1, 2**31 - 1)))

@@ -173,6 +173,18 @@ def test_spatial_attention_is_local_to_cameras():
     assert changed[seen].float().mean() > 0.9
 
 
+def test_duplicated_camera_is_averaged_not_summed():
+    encoder = make_encoder()
+    lidar2img = make_lidar2img([0.])[None]
+    feats = make_feats(1, 1)
+    twice = [torch.cat([f, f[:, :1]], 1) for f in feats]
+    lidar2img_twice = torch.cat([lidar2img, lidar2img[:, :1]], 1)
+    with torch.no_grad():
+        out = encoder(feats, lidar2img, IMG_SHAPE)
+        out_twice = encoder(twice, lidar2img_twice, IMG_SHAPE)
+    assert torch.allclose(out, out_twice, atol=1e-5)
+
+
 def test_align_identity_and_one_cell_shifts():
     prev = torch.randn(2, 3, 6, 8)
     out = align_prev_bev(prev, translation(batch=2), PC_RANGE)

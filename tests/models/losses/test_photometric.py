@@ -124,6 +124,18 @@ def test_automask_ignores_pixels_that_match_without_warping():
     assert PhotometricLoss(automask=False)(target, warped) > value
 
 
+def test_ties_go_to_the_unwarped_source():
+    target = smooth_image(1, 16, 16, seed=0)
+    source = smooth_image(1, 16, 16, seed=1).unsqueeze(1)
+    warped = source.clone().requires_grad_()
+    value, maps = PhotometricLoss()(
+        target, warped, identity=source, return_map=True)
+    assert not maps['automask'].any()
+    assert (maps['index'] == 0).all()
+    value.backward()
+    assert (warped.grad == 0).all()
+
+
 def test_multi_scale_is_mean_of_scales():
     target = smooth_image(1, 16, 16)
     scales = [torch.roll(target, s, -1).unsqueeze(1) for s in (1, 2, 4)]

@@ -60,6 +60,20 @@ def test_grows_with_a_perturbed_camera():
                           1e-4 * loss(bad, cam2ego))
 
 
+def test_matches_hand_computed_value():
+    # Two cameras at the ego origin: ego motions are the camera motions.
+    # Rotations (0, 0, 0) and (0, 0, a), translations 0 and (b, 0, 0):
+    # every camera is a / 2 and b / 2 away (L1) from the mean.
+    a, b = 0.3, 0.8
+    motions = torch.stack([
+        torch.eye(4),
+        pose_vec_to_mat(torch.tensor([0.0, 0, a]), torch.tensor([b, 0, 0]))
+    ])[None]
+    value = PoseConsistencyLoss(loss_weight=1.0)(motions, torch.eye(4).expand(
+        1, 2, 4, 4))
+    assert torch.allclose(value, torch.tensor((a + b) / 2))
+
+
 def test_gradients_reach_pose_vectors_and_autocast():
     cam2ego = surround_rig(2, 4)
     axisangle = (0.01 * torch.randn(2, 4, 3)).requires_grad_()

@@ -1,13 +1,11 @@
 """Multi-scale deformable attention with several reference points a query."""
 import math
-from typing import Optional
 
 import torch
 from mmcv.ops import MultiScaleDeformableAttention
 from mmcv.ops.multi_scale_deform_attn import (
     MultiScaleDeformableAttnFunction, multi_scale_deformable_attn_pytorch)
 from mmdet3d.utils import OptMultiConfig
-from mmengine.model import constant_init
 from torch import Tensor
 
 
@@ -29,8 +27,8 @@ def deformable_sampling(value: Tensor, spatial_shapes: Tensor,
             num_points, 2) normalised ``(x, y)``, [0, 1] inside the map.
         weights (Tensor): (bs, num_query, num_heads, num_levels, num_points)
             attention weights.
-        im2col_step (int): Batch chunk of the CUDA op; reduced to a divisor
-            of bs.
+        im2col_step (int): Largest batch chunk of the CUDA op; the chunk
+            used is the largest divisor of bs not above it.
 
     Returns:
         Tensor: (bs, num_query, num_heads * head_dims) in value's dtype.
@@ -39,10 +37,12 @@ def deformable_sampling(value: Tensor, spatial_shapes: Tensor,
         dtype = value.dtype
         if dtype not in (torch.float16, torch.float32):
             dtype = torch.float32
+        batch = value.shape[0]
+        divisors = range(1, min(batch, im2col_step) + 1)
+        step = max(d for d in divisors if batch % d == 0)
         output = MultiScaleDeformableAttnFunction.apply(
             value.to(dtype), spatial_shapes, level_start_index,
-            locations.to(dtype), weights.to(dtype),
-            math.gcd(value.shape[0], im2col_step))
+            locations.to(dtype), weights.to(dtype), step)
     else:
         output = multi_scale_deformable_attn_pytorch(value.float(),
                                                      spatial_shapes,
@@ -111,16 +111,10 @@ class AnchoredDeformableAttention(MultiScaleDeformableAttention):
         radius = torch.arange(1, per_anchor + 1, dtype=torch.float32)
         grid = dirs.view(-1, 1, 1, 1, 2) * radius.view(1, 1, 1, -1, 1)
         grid = grid.expand(-1, self.num_levels, self.num_anchors, -1, -1)
-        constant_init(self.sampling_offsets, 0.)
         self.sampling_offsets.bias.data.copy_(grid.reshape(-1))
 
-    def forward(self,
-                query: Tensor,
-                value: Tensor,
-                reference_points: Tensor,
-                spatial_shapes: Tensor,
-                level_start_index: Tensor,
-                query_pos: Optional[Tensor] = None) -> Tensor:
+    def forward(self, query: Tensor, value: Tensor, reference_points: Tensor,
+                spatial_shapes: Tensor, level_start_index: Tensor) -> Tensor:
         """Attend from every query around its anchors in every level.
 
         Args:
@@ -133,14 +127,10 @@ class AnchoredDeformableAttention(MultiScaleDeformableAttention):
             spatial_shapes (Tensor): (num_levels, 2) long ``(h, w)``.
             level_start_index (Tensor): (num_levels,) long offsets into
                 value.
-            query_pos (Tensor, optional): Position embedding added to the
-                query, broadcastable to it. Defaults to None.
 
         Returns:
             Tensor: (bs, num_query, C) attention output (no residual).
         """
-        if query_pos is not None:
-            query = query + query_pos
         bs, num_query, _ = query.shape
         num_value = value.shape[1]
         value = self.value_proj(value).view(bs, num_value, self.num_heads, -1)

@@ -24,8 +24,9 @@ class SSIM(nn.Module):
     """Per-pixel structural similarity, 3x3 box window, reflection padding.
 
     The five local means mu_x, mu_y, E[x^2], E[y^2], E[xy] come from ONE
-    ``avg_pool2d`` over the channel-stacked ``[x, y, x*x, y*y, x*y]`` (one
-    padding and one pooling kernel launch instead of five of each).
+    ``avg_pool2d`` over the channel-stacked reflection-padded
+    ``[x, y, x*x, y*y, x*y]`` (one pooling kernel instead of five; padding
+    commutes with the products, so x and y are padded once each).
 
     Args:
         c1 (float): Stabiliser of the luminance term. Defaults to 0.01 ** 2.
@@ -37,6 +38,27 @@ class SSIM(nn.Module):
         super().__init__()
         self.c1 = c1
         self.c2 = c2
+
+    def local_means(self, x: Tensor, y: Tensor) -> Tuple[Tensor, ...]:
+        """3x3 means of x, y, x*x, y*y and x*y in one pooling pass.
+
+        Args:
+            x (Tensor): (M, C, H, W) image.
+            y (Tensor): (M, C, H, W) image.
+
+        Returns:
+            tuple[Tensor]: mu_x, mu_y, E[x^2], E[y^2], E[xy], each
+            (M, C, H, W).
+        """
+        x = F.pad(x, (1, 1, 1, 1), mode='reflect')
+        y = F.pad(y, (1, 1, 1, 1), mode='reflect')
+        stacked = torch.cat([x, y, x * x, y * y, x * y], dim=1)
+        mu_x, mu_y, e_xx, e_yy, e_xy = F.avg_pool2d(
+            stacked, 3, stride=1).chunk(
+                5, dim=1)
+        # Copies, so that autograd keeps these two alive for backward, not
+        # the whole five-mean tensor they would be views of.
+        return mu_x.clone(), mu_y.clone(), e_xx, e_yy, e_xy
 
     def forward(self, x: Tensor, y: Tensor) -> Tensor:
         """Compute the SSIM map.
@@ -50,18 +72,12 @@ class SSIM(nn.Module):
         """
         x, y = torch.broadcast_tensors(x, y)
         c, h, w = x.shape[-3:]
-        stacked = torch.cat([x, y, x * x, y * y, x * y], dim=-3)
-        padded = F.pad(
-            stacked.reshape(-1, 5 * c, h, w), (1, 1, 1, 1), mode='reflect')
-        mu_x, mu_y, e_xx, e_yy, e_xy = F.avg_pool2d(
-            padded, 3, stride=1).chunk(
-                5, dim=1)
-        sigma_x = e_xx - mu_x * mu_x
-        sigma_y = e_yy - mu_y * mu_y
-        sigma_xy = e_xy - mu_x * mu_y
-        num = (2 * mu_x * mu_y + self.c1) * (2 * sigma_xy + self.c2)
-        den = ((mu_x * mu_x + mu_y * mu_y + self.c1) *
-               (sigma_x + sigma_y + self.c2))
+        mu_x, mu_y, e_xx, e_yy, e_xy = self.local_means(
+            x.reshape(-1, c, h, w), y.reshape(-1, c, h, w))
+        mu_xy = mu_x * mu_y
+        mu_sq = mu_x * mu_x + mu_y * mu_y
+        num = (2 * mu_xy + self.c1) * (2 * (e_xy - mu_xy) + self.c2)
+        den = (mu_sq + self.c1) * (e_xx + e_yy - mu_sq + self.c2)
         return (num / den).reshape(x.shape)
 
 

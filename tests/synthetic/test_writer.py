@@ -1,0 +1,241 @@
+"""The synthetic dataset as the nuScenes devkit sees it, and bad input."""
+import filecmp
+import importlib.util
+import json
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+from nuscenes.nuscenes import NuScenes
+from nuscenes.utils.splits import create_splits_scenes
+
+from projects.bevscope.synthetic import (CAMERA_NAMES, SyntheticConfig,
+                                         generate, load_dense_depth,
+                                         load_instance_mask,
+                                         load_instance_table, writer)
+
+ROOT = Path(__file__).resolve().parents[2]
+_spec = importlib.util.spec_from_file_location(
+    'create_synthetic_nuscenes',
+    ROOT / 'tools' / 'create_synthetic_nuscenes.py')
+cli = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(cli)
+
+TABLES = ('category', 'attribute', 'visibility', 'instance', 'sensor',
+          'calibrated_sensor', 'ego_pose', 'log', 'scene', 'sample',
+          'sample_data', 'sample_annotation', 'map')
+MICRO = SyntheticConfig(
+    scenes=1, seconds=1.0, scale=0.05, seed=3, lidar_azimuth_steps=90)
+
+
+@pytest.fixture(scope='module')
+def nusc(synthetic_root):
+    return NuScenes(
+        version='v1.0-mini', dataroot=synthetic_root, verbose=False)
+
+
+def test_devkit_loads_every_table_quietly(synthetic_root, capsys):
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        nusc = NuScenes(
+            version='v1.0-mini', dataroot=synthetic_root, verbose=False)
+    assert capsys.readouterr().out == ''
+    for table in TABLES:
+        assert len(getattr(nusc, table)) > 0, table
+    splits = create_splits_scenes()
+    names = [s['name'] for s in nusc.scene]
+    assert names[0] in splits['mini_train']
+    assert names[1] in splits['mini_val']
+    assert {s['channel']
+            for s in nusc.sensor} == set(CAMERA_NAMES) | {'LIDAR_TOP'}
+
+
+def _chain(nusc, first_token):
+    out, token = [], first_token
+    while token:
+        rec = nusc.get('sample_data', token)
+        out.append(rec)
+        token = rec['next']
+    return out
+
+
+def test_links_rates_and_keyframes(nusc):
+    for scene in nusc.scene:
+        samples, token = [], scene['first_sample_token']
+        while token:
+            samples.append(nusc.get('sample', token))
+            token = samples[-1]['next']
+        assert len(samples) == scene['nbr_samples']
+        assert samples[-1]['token'] == scene['last_sample_token']
+        for a, b in zip(samples, samples[1:]):
+            assert b['prev'] == a['token']
+            assert b['timestamp'] - a['timestamp'] == 500000
+        first = samples[0]
+        for channel, token in first['data'].items():
+            chain = _chain(nusc, token)
+            assert chain[0]['prev'] == ''
+            for a, b in zip(chain, chain[1:]):
+                assert nusc.get('sample_data', b['prev']) == a
+            dt = np.diff([r['timestamp'] for r in chain])
+            period = 50000 if channel == 'LIDAR_TOP' else 1e6 / 12
+            assert np.all(np.abs(dt - period) <= 1), channel
+            keys = [r for r in chain if r['is_key_frame']]
+            assert [k['sample_token']
+                    for k in keys] == [s['token'] for s in samples]
+            for k, s in zip(keys, samples):
+                assert 0 <= s['timestamp'] - k['timestamp'] < 50000
+                assert s['data'][channel] == k['token']
+            # A sweep belongs to the next keyframe's sample.
+            for r in chain:
+                s = nusc.get('sample', r['sample_token'])
+                assert 0 <= s['timestamp'] - r['timestamp'] < 500000
+            if channel.startswith('CAM'):
+                assert chain[0]['fileformat'] == 'jpg'
+                assert (chain[0]['width'], chain[0]['height']) == (160, 90)
+            assert nusc.get(
+                'ego_pose', chain[0]
+                ['ego_pose_token'])['timestamp'] == chain[0]['timestamp']
+
+
+def test_calibration_is_nuscenes_scaled(nusc):
+    cs = {
+        nusc.get('sensor', c['sensor_token'])['channel']: c
+        for c in nusc.calibrated_sensor
+    }
+    front = np.array(cs['CAM_FRONT']['camera_intrinsic'])
+    assert front[0, 0] == pytest.approx(1266.417203046554 * 0.1)
+    assert front[1, 2] == pytest.approx(491.50706579294757 * 0.1)
+    assert cs['LIDAR_TOP']['translation'] == pytest.approx(
+        [0.943713, 0.0, 1.84023])
+    assert cs['LIDAR_TOP']['camera_intrinsic'] == []
+
+
+def test_annotations_and_instances(nusc, synthetic_root):
+    table = load_instance_table(synthetic_root)
+    by_token = {v['instance_token']: v for v in table.values()}
+    assert len(by_token) == len(nusc.instance)
+    moving_speeds = []
+    for inst in nusc.instance:
+        anns, token = [], inst['first_annotation_token']
+        while token:
+            anns.append(nusc.get('sample_annotation', token))
+            token = anns[-1]['next']
+        assert len(anns) == inst['nbr_annotations']
+        assert anns[-1]['token'] == inst['last_annotation_token']
+        assert all(a['instance_token'] == inst['token'] for a in anns)
+        info = by_token[inst['token']]
+        category = nusc.get('category', inst['category_token'])['name']
+        assert category == info['category']
+        attrs = {
+            nusc.get('attribute', t)['name']
+            for a in anns
+            for t in a['attribute_tokens']
+        }
+        assert len(attrs) == 1
+        assert attrs.pop().endswith('moving') == info['moving']
+        for a in anns:
+            assert a['visibility_token'] in {'1', '2', '3', '4'}
+            w, length, h = a['size']
+            assert a['translation'][2] == pytest.approx(h / 2)
+            if category == 'vehicle.car':
+                assert length > w
+        if info['moving'] and len(anns) > 1:
+            v = nusc.box_velocity(anns[0]['token'])
+            moving_speeds.append(np.linalg.norm(v[:2]))
+            assert moving_speeds[-1] == pytest.approx(info['speed'], rel=1e-3)
+    assert moving_speeds and max(moving_speeds) > 10.0
+    pts = [a['num_lidar_pts'] for a in nusc.sample_annotation]
+    assert max(pts) > 20
+
+
+def test_dense_depth_and_masks_cover_every_image(nusc, synthetic_root):
+    table = load_instance_table(synthetic_root)
+    seen, sky = set(), 0
+    for sd in nusc.sample_data:
+        if sd['sensor_modality'] != 'camera':
+            continue
+        depth = load_dense_depth(synthetic_root, sd['filename'])
+        mask = load_instance_mask(synthetic_root, sd['filename'])
+        assert depth.shape == mask.shape == (sd['height'], sd['width'])
+        # The road is below the horizon in every camera; sky only above.
+        assert np.all(depth[-1] > 0)
+        sky += int(np.sum(depth[:sd['height'] // 2] == 0))
+        assert np.all(depth[-sd['height'] // 3:] > 0)
+        assert np.all(mask[depth == 0] == 0)
+        seen.update(np.unique(mask[mask > 0]).tolist())
+    assert seen and seen <= set(table)
+    assert sky > 0
+
+
+def test_same_seed_gives_identical_tables(tmp_path):
+    a = generate(str(tmp_path / 'a'), MICRO, progress=False)
+    b = generate(str(tmp_path / 'b'), MICRO, workers=2, progress=False)
+    for name in TABLES:
+        assert filecmp.cmp(
+            f'{a}/v1.0-mini/{name}.json',
+            f'{b}/v1.0-mini/{name}.json',
+            shallow=False), name
+    jpgs = sorted(Path(a).glob('samples/CAM_FRONT/*.jpg'))
+    assert jpgs and filecmp.cmp(
+        jpgs[0], Path(b) / jpgs[0].relative_to(a), shallow=False)
+    other = SyntheticConfig(**{**MICRO.__dict__, 'seed': MICRO.seed + 1})
+    c = generate(str(tmp_path / 'c'), other, progress=False)
+    assert not filecmp.cmp(
+        f'{a}/v1.0-mini/sample_annotation.json',
+        f'{c}/v1.0-mini/sample_annotation.json',
+        shallow=False)
+
+
+def test_existing_dataset_needs_overwrite(tmp_path, capsys):
+    out = tmp_path / 'data'
+    generate(str(out), MICRO, progress=False)
+    stamp = (out / 'v1.0-mini' / 'scene.json').stat().st_mtime_ns
+    with pytest.raises(SystemExit) as err:
+        cli.main(['--out', str(out), '--scenes', '1', '--seconds', '1'])
+    assert err.value.code == 2
+    assert 'already holds a dataset' in capsys.readouterr().err
+    assert (out / 'v1.0-mini' / 'scene.json').stat().st_mtime_ns == stamp
+    generate(str(out), MICRO, overwrite=True, progress=False)
+    assert (out / 'v1.0-mini' / 'scene.json').stat().st_mtime_ns != stamp
+    assert sorted(os.listdir(tmp_path)) == ['data']
+    # A folder the generator did not write is never replaced.
+    alien = tmp_path / 'alien'
+    alien.mkdir()
+    (alien / 'thesis.tex').write_text('precious')
+    with pytest.raises(FileExistsError, match='not written by this'):
+        generate(str(alien), MICRO, overwrite=True, progress=False)
+    assert (alien / 'thesis.tex').read_text() == 'precious'
+
+
+@pytest.mark.parametrize('args, message', [
+    (['--scenes', '0'], 'must be positive'),
+    (['--scale', '-0.5'], 'must be positive'),
+    (['--scale', '1.5'], 'scale must be in'),
+    (['--scenes', '11'], 'scenes must be in'),
+    (['--seconds', '0.5'], 'seconds must be in'),
+])
+def test_bad_options_are_clear_errors(tmp_path, capsys, args, message):
+    with pytest.raises(SystemExit) as err:
+        cli.main(['--out', str(tmp_path / 'x'), *args])
+    assert err.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / 'x').exists()
+
+
+def test_failed_run_leaves_nothing(tmp_path, monkeypatch):
+
+    def boom(task):
+        raise RuntimeError('render failed')
+
+    monkeypatch.setattr(writer, 'render_task', boom)
+    with pytest.raises(RuntimeError, match='render failed'):
+        generate(str(tmp_path / 'out'), MICRO, progress=False)
+    assert os.listdir(tmp_path) == []
+
+
+def test_marker_describes_encoding(synthetic_root):
+    meta = json.loads((Path(synthetic_root) / 'synthetic.json').read_text())
+    assert meta['depth_scale'] == writer.DEPTH_SCALE
+    assert meta['config']['scenes'] == 2
