@@ -7,6 +7,8 @@ _base_ = [
 ]
 
 model = dict(cam_names=_base_.cam_names)
-# The temporal BEV reads frame t-1, in evaluation as in training.
-val_dataloader = dict(dataset=dict(frame_ids=[0, -1]))
+# The temporal BEV reads frame t-1 in evaluation as in training (the target
+# frame stands in where a scene starts).
+val_dataloader = dict(
+    dataset=dict(frame_ids=[0, -1], missing_adjacent='repeat'))
 test_dataloader = val_dataloader

@@ -50,6 +50,6 @@ def synthetic_root(tmp_path_factory: pytest.TempPathFactory) -> str:
     """
     from projects.bevscope.synthetic import SyntheticConfig, generate
     out = tmp_path_factory.mktemp('synthetic') / 'nuscenes'
-    cfg = SyntheticConfig(scenes=2, seconds=2.0, scale=0.1, seed=0,
-                          lidar_azimuth_steps=540)
+    cfg = SyntheticConfig(
+        scenes=2, seconds=2.0, scale=0.1, seed=0, lidar_azimuth_steps=540)
     return generate(str(out), cfg, workers=2, progress=False)

@@ -51,15 +51,26 @@ def parse_args(argv=None) -> argparse.Namespace:
         nargs='+',
         default=None,
         help="HxW input sizes (default: the config's img_size and 352x640)")
-    parser.add_argument('--iters', type=int, default=3,
-                        help='timed repetitions after one warm-up')
-    parser.add_argument('--device', default=None,
-                        help='cpu or cuda (default: cuda if available)')
-    parser.add_argument('--threads', type=int, default=None,
-                        help="torch threads on CPU (default: torch's)")
+    parser.add_argument(
+        '--iters',
+        type=int,
+        default=3,
+        help='timed repetitions after one warm-up')
+    parser.add_argument(
+        '--device',
+        default=None,
+        help='cpu or cuda (default: cuda if available)')
+    parser.add_argument(
+        '--threads',
+        type=int,
+        default=None,
+        help="torch threads on CPU (default: torch's)")
     parser.add_argument('--out', help='also write the results as JSON')
-    parser.add_argument('--worker', nargs=2, metavar=('SIZE', 'VARIANT'),
-                        help=argparse.SUPPRESS)
+    parser.add_argument(
+        '--worker',
+        nargs=2,
+        metavar=('SIZE', 'VARIANT'),
+        help=argparse.SUPPRESS)
     return parser.parse_args(argv)
 
 
@@ -177,9 +188,8 @@ def timed(fn, iters: int, device: str) -> float:
 
 def worker(args: argparse.Namespace) -> Dict[str, float]:
     """Measure one (size, variant) in this process."""
-    from mmengine.registry import init_default_scope
-
     from mmdet3d.registry import MODELS
+    from mmengine.registry import init_default_scope
     if args.threads:
         torch.set_num_threads(args.threads)
     size, variant = args.worker
@@ -255,23 +265,24 @@ def run_worker(args: argparse.Namespace, size: str,
 def report(results: List[dict], device: str) -> str:
     head = (f'{"size":>9} {"variant":>12} {"params M":>9} {"train s":>8} '
             f'{"infer s":>8} {"peak train MiB":>15} {"peak infer MiB":>15}')
-    rows = [f'device: {device}, one sample = '
-            f'{results[0]["cameras"]} cameras', head]
+    rows = [
+        f'device: {device}, one sample = '
+        f'{results[0]["cameras"]} cameras', head
+    ]
     for r in results:
         rows.append(f'{r["size"]:>9} {r["variant"]:>12} {r["params"]:9.2f} '
                     f'{r["train"]:8.3f} {r["infer"]:8.3f} '
                     f'{r["peak_train"]:15.0f} {r["peak_infer"]:15.0f}')
     rows.append('BEV / camera-only ratios:')
     for size in dict.fromkeys(r['size'] for r in results):
-        bev, cam = (next(r for r in results
-                         if r['size'] == size and r['variant'] == v)
-                    for v in VARIANTS)
-        rows.append(
-            f'{size:>9} params x{bev["params"] / cam["params"]:.2f}  '
-            f'train x{bev["train"] / cam["train"]:.2f}  '
-            f'infer x{bev["infer"] / cam["infer"]:.2f}  '
-            f'peak train x'
-            f'{bev["peak_train"] / max(cam["peak_train"], 1e-9):.2f}')
+        bev, cam = (
+            next(r for r in results if r['size'] == size and r['variant'] == v)
+            for v in VARIANTS)
+        rows.append(f'{size:>9} params x{bev["params"] / cam["params"]:.2f}  '
+                    f'train x{bev["train"] / cam["train"]:.2f}  '
+                    f'infer x{bev["infer"] / cam["infer"]:.2f}  '
+                    f'peak train x'
+                    f'{bev["peak_train"] / max(cam["peak_train"], 1e-9):.2f}')
     return '\n'.join(rows)
 
 
@@ -288,9 +299,8 @@ def main(argv=None) -> None:
     if sizes is None:
         cfg = load_cfg(args.config, 'bev')
         img_size = cfg.get('img_size')
-        sizes = ([f'{img_size[0]}x{img_size[1]}'] if img_size else []) + [
-            '352x640'
-        ]
+        sizes = ([f'{img_size[0]}x{img_size[1]}']
+                 if img_size else []) + ['352x640']
     results = []
     for size in dict.fromkeys(sizes):
         parse_size(size)

@@ -56,7 +56,7 @@ def set_size(pipeline: List[dict], size: Tuple[int, int]) -> int:
     return len(steps)
 
 
-def measure(loader_cfg: dict, batches: int) -> Tuple[float, tuple]:
+def measure(loader_cfg: dict, batches: int) -> Tuple[float, float, tuple]:
     """Samples/s over ``batches`` batches after the first one.
 
     Args:
@@ -64,17 +64,19 @@ def measure(loader_cfg: dict, batches: int) -> Tuple[float, tuple]:
         batches (int): Number of timed batches.
 
     Returns:
-        tuple[float, tuple]: Samples per second and the (N, T, 3, H, W)
-        shape of one sample.
+        tuple[float, float, tuple]: Samples per second, this process's CPU
+        milliseconds per sample (all the loading when there are no
+        workers) and the (N, T, 3, H, W) shape of one sample.
     """
     loader = Runner.build_dataloader(loader_cfg)
     it = iter(loader)
     first = next(it)
-    count, start = 0, time.perf_counter()
+    count, start, cpu = 0, time.perf_counter(), time.process_time()
     for _ in range(batches):
         count += len(next(it)['data_samples'])
     elapsed = time.perf_counter() - start
-    return count / elapsed, tuple(first['inputs']['imgs'][0].shape)
+    cpu_ms = (time.process_time() - cpu) * 1000 / count
+    return count / elapsed, cpu_ms, tuple(first['inputs']['imgs'][0].shape)
 
 
 def main() -> None:
@@ -102,15 +104,17 @@ def main() -> None:
                 num_workers=workers,
                 persistent_workers=False,
                 sampler=dict(type='InfiniteSampler', shuffle=shuffle))
-            rate, shape = measure(loader_cfg, args.batches)
-            rows.append((f'{shape[-2]}x{shape[-1]}', workers, rate, shape))
+            rate, cpu_ms, shape = measure(loader_cfg, args.batches)
+            rows.append((f'{shape[-2]}x{shape[-1]}', workers, rate, cpu_ms))
             print(
                 f'size {rows[-1][0]:>9}  workers {workers}  '
-                f'{rate:7.2f} samples/s  (sample {shape})',
+                f'{rate:7.2f} samples/s  {cpu_ms:7.1f} main-process CPU '
+                f'ms/sample  (sample {shape})',
                 flush=True)
-    print('\n| input (HxW) | workers | samples/s |\n|---|---|---|')
-    for size, workers, rate, _ in rows:
-        print(f'| {size} | {workers} | {rate:.2f} |')
+    print('\n| input (HxW) | workers | samples/s | main-process CPU ms/sample '
+          '|\n|---|---|---|---|')
+    for size, workers, rate, cpu_ms in rows:
+        print(f'| {size} | {workers} | {rate:.2f} | {cpu_ms:.0f} |')
 
 
 if __name__ == '__main__':

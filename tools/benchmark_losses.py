@@ -10,17 +10,19 @@ sample of N cameras (batch B*N), S temporal sources warped at 4 scales
 (each at input resolution, requiring grad), validity masks, the S unwarped
 sources for automasking and as ``sources_raw``.
 
-Each setting runs in a fresh subprocess, which reports
+Reported per setting:
 * ``fwd`` / ``fwd+bwd``: wall time (ms), best and median of ``--repeats``
-  runs after one warm-up run (on a shared machine the best is the
-  intrinsic cost, the median what one gets);
+  runs after one warm-up run, the two SSIM variants alternating in one
+  process (on a shared machine the best is the intrinsic cost, the median
+  what one gets), and the median per-round ratio of the two;
 * ``peak``: growth of the process's peak resident set (``ru_maxrss``) over
-  the warm-up forward+backward, i.e. the memory the loss needs on top of
-  its inputs (autograd's saved tensors, temporaries, the input gradients)
-  at its worst moment. The worker runs with glibc's mmap threshold fixed
-  at 64 KiB (``MALLOC_MMAP_THRESHOLD_``) so that freed tensors go back to
-  the OS and the resident set follows the live tensors; with glibc's
-  adaptive threshold the figure depends on the allocation history.
+  one forward+backward, in a fresh process per variant, i.e. the memory
+  the loss needs on top of its inputs (autograd's saved tensors,
+  temporaries, the input gradients) at its worst moment. Workers run with
+  glibc's mmap threshold fixed at 64 KiB (``MALLOC_MMAP_THRESHOLD_``) so
+  that freed tensors go back to the OS and the resident set follows the
+  live tensors; with glibc's adaptive threshold the figure depends on the
+  allocation history.
 """
 import argparse
 import json
@@ -104,49 +106,70 @@ def make_inputs(args: argparse.Namespace, h: int, w: int) -> Dict[str, object]:
         sources_raw=raw)
 
 
-def worker(args: argparse.Namespace) -> None:
-    """Measure one setting and print it as one JSON line."""
-    size, loss_name, ssim_name = args.worker
-    h, w = (int(x) for x in size.lower().split('x'))
-    if args.threads:
-        torch.set_num_threads(args.threads)
+SSIMS = {'one-pass': losses.SSIM, 'five-pass': FivePassSSIM}
+
+
+def build(loss_name: str, ssim_name: str) -> losses.PhotometricLoss:
+    """The loss to measure, with the SSIM variant swapped in."""
     loss = (
         losses.AdaptivePhotometricLoss()
         if loss_name == 'adaptive' else losses.PhotometricLoss())
-    if ssim_name == 'five-pass':
-        loss.ssim = FivePassSSIM()
+    loss.ssim = SSIMS[ssim_name]()
+    return loss
+
+
+def worker(args: argparse.Namespace) -> None:
+    """Measure one setting and print it as one JSON line.
+
+    ``what`` is an SSIM variant (peak memory of one forward+backward of that
+    variant, alone in this process) or ``time`` (both variants timed
+    alternately in this process, so that a shared machine's load hits
+    both alike).
+    """
+    size, loss_name, what = args.worker
+    h, w = (int(x) for x in size.lower().split('x'))
+    if args.threads:
+        torch.set_num_threads(args.threads)
     inputs = make_inputs(args, h, w)
     if loss_name != 'adaptive':
         inputs.pop('sources_raw')
 
-    def fwd() -> Tensor:
-        return loss(**inputs)
+    def run(loss: losses.PhotometricLoss, backward: bool) -> float:
+        start = time.perf_counter()
+        value = loss(**inputs)
+        if backward:
+            value.backward()
+            for x in inputs['warped']:
+                x.grad = None
+        return 1e3 * (time.perf_counter() - start)
 
-    def fwd_bwd() -> None:
-        fwd().backward()
-        for x in inputs['warped']:
-            x.grad = None
-
-    before = max_rss_mib()
-    fwd_bwd()
-    peak = max_rss_mib() - before
-    times = {}
-    for name, fn in [('fwd', fwd), ('fwd+bwd', fwd_bwd)]:
-        runs = []
-        for _ in range(args.repeats):
-            start = time.perf_counter()
-            fn()
-            runs.append(1e3 * (time.perf_counter() - start))
-        times[name] = [min(runs), statistics.median(runs)]
+    if what in SSIMS:
+        loss = build(loss_name, what)
+        before = max_rss_mib()
+        run(loss, backward=True)
+        print(json.dumps(dict(peak_mib=max_rss_mib() - before)))
+        return
+    variants = {name: build(loss_name, name) for name in SSIMS}
+    runs = {(name, bwd): [] for name in variants for bwd in ('fwd', 'fwd+bwd')}
+    for name, loss in variants.items():  # warm-up
+        run(loss, backward=True)
+    for _ in range(args.repeats):
+        for bwd in ('fwd', 'fwd+bwd'):
+            for name, loss in variants.items():
+                runs[name, bwd].append(run(loss, bwd == 'fwd+bwd'))
+    ratio = statistics.median(
+        five / one
+        for one, five in zip(runs['one-pass', 'fwd+bwd'], runs['five-pass',
+                                                               'fwd+bwd']))
     print(
         json.dumps(
             dict(
-                size=size,
-                loss=loss_name,
-                ssim=ssim_name,
                 threads=torch.get_num_threads(),
-                peak_mib=peak,
-                **times)))
+                ratio=ratio,
+                **{
+                    f'{name} {bwd}': [min(t), statistics.median(t)]
+                    for (name, bwd), t in runs.items()
+                })))
 
 
 def ssim_agree() -> float:
@@ -165,37 +188,40 @@ def main() -> None:
     print(f'one-pass vs five-pass SSIM: max |diff| = {ssim_agree():.1e}')
     print(f'{args.cameras} cameras, {args.sources} sources, {args.scales} '
           f'scales; ms: best / median of {args.repeats}; peak = ru_maxrss '
-          f'growth over one forward+backward, fresh process per row')
+          f'growth over one forward+backward, fresh process per number')
     print(f'{"size":>9} {"loss":>9} {"ssim":>10} {"thr":>3} '
           f'{"fwd ms":>15} {"fwd+bwd ms":>15} {"peak MiB":>9}')
     env = dict(os.environ, MALLOC_MMAP_THRESHOLD_='65536')
     passthrough = [
-        '--cameras',
-        str(args.cameras), '--sources',
-        str(args.sources), '--scales',
-        str(args.scales), '--repeats',
-        str(args.repeats)
-    ] + (['--threads', str(args.threads)] if args.threads else [])
+        f'--{k}={getattr(args, k)}'
+        for k in ('cameras', 'sources', 'scales', 'repeats', 'threads')
+        if getattr(args, k)
+    ]
+
+    def call(*worker_args: str) -> dict:
+        out = subprocess.run(
+            [sys.executable, __file__, '--worker', *worker_args] + passthrough,
+            check=True,
+            capture_output=True,
+            text=True,
+            env=env).stdout
+        return json.loads(out.strip().splitlines()[-1])
+
     for size in args.sizes:
         for loss_name in ('plain', 'adaptive'):
-            for ssim_name in ('one-pass', 'five-pass'):
-                out = subprocess.run(
-                    [
-                        sys.executable, __file__, '--worker', size, loss_name,
-                        ssim_name
-                    ] + passthrough,
-                    check=True,
-                    capture_output=True,
-                    text=True,
-                    env=env).stdout
-                row = json.loads(out.strip().splitlines()[-1])
-                fwd, fwd_bwd = (' / '.join(f'{t:.0f}' for t in row[k])
+            times = call(size, loss_name, 'time')
+            for name in SSIMS:
+                peak = call(size, loss_name, name)['peak_mib']
+                fwd, fwd_bwd = (' / '.join(f'{t:.0f}'
+                                           for t in times[f'{name} {k}'])
                                 for k in ('fwd', 'fwd+bwd'))
                 print(
-                    f'{size:>9} {loss_name:>9} {ssim_name:>10} '
-                    f'{row["threads"]:>3} {fwd:>15} {fwd_bwd:>15} '
-                    f'{row["peak_mib"]:>9.0f}',
+                    f'{size:>9} {loss_name:>9} {name:>10} '
+                    f'{times["threads"]:>3} {fwd:>15} {fwd_bwd:>15} '
+                    f'{peak:>9.0f}',
                     flush=True)
+            print(f'{"":>9} {loss_name:>9} five-pass / one-pass fwd+bwd time,'
+                  f' median over rounds: {times["ratio"]:.2f}')
 
 
 if __name__ == '__main__':

@@ -16,7 +16,6 @@ CONFIGS = ['nuscenes_surround.py', 'synthetic_surround.py']
 def test_dataset_config_parses_and_pipelines_build(name):
     cfg = load_config(str(BASE / name))
     init_default_scope('mmdet3d')
-    assert cfg.custom_imports.imports == ['projects.bevscope']
     for split in ('train', 'val', 'test'):
         loader = cfg[f'{split}_dataloader']
         dataset = loader.dataset

@@ -6,21 +6,31 @@ the synthetic config on the generated synthetic world.
 """
 import copy
 import math
+from pathlib import Path
 
 import pytest
 import torch
 import torch.nn.functional as F
-from mmengine.registry import init_default_scope
-
-from mmdet3d.registry import MODELS
+from mmdet3d.registry import DATASETS, MODELS
 from mmdet3d.structures import Det3DDataSample
-from projects.bevscope.models.geometry import inverse, pose_vec_to_mat
+from mmengine.dataset import pseudo_collate
+from mmengine.optim import OptimWrapper
+from mmengine.registry import init_default_scope
+from mmengine.runner import Runner
+
+from projects.bevscope.models.geometry import inverse, pose_vec_to_mat, warp
+from projects.bevscope.synthetic import load_dense_depth
+from projects.bevscope.utils import load_config
 
 init_default_scope('mmdet3d')
 
 YAWS = {  # optical axis yaw in the ego frame (x forward, y left), degrees
-    'CAM_FRONT': 0, 'CAM_FRONT_RIGHT': -55, 'CAM_FRONT_LEFT': 55,
-    'CAM_BACK': 180, 'CAM_BACK_LEFT': 110, 'CAM_BACK_RIGHT': -110
+    'CAM_FRONT': 0,
+    'CAM_FRONT_RIGHT': -55,
+    'CAM_FRONT_LEFT': 55,
+    'CAM_BACK': 180,
+    'CAM_BACK_LEFT': 110,
+    'CAM_BACK_RIGHT': -110
 }
 CAMS = list(YAWS)
 
@@ -95,7 +105,11 @@ def rig(cam_names):
     return torch.stack(mats)
 
 
-def make_batch(b=2, cam_names=CAMS[:3], frame_ids=(0, -1, 1), h=64, w=64,
+def make_batch(b=2,
+               cam_names=CAMS[:3],
+               frame_ids=(0, -1, 1),
+               h=64,
+               w=64,
                seed=0):
     """Preprocessed inputs and data samples of a consistent rig."""
     gen = torch.Generator().manual_seed(seed)
@@ -119,9 +133,9 @@ def make_batch(b=2, cam_names=CAMS[:3], frame_ids=(0, -1, 1), h=64, w=64,
     lidar2ego = lidar2ego.expand(b, 4, 4)
     lidar_ego2global = ego2global[:, 0, 0]
     cam2img = K.expand(b, n, t, 4, 4)
-    lidar2img = (cam2img[:, :, 0] @ inverse(cam2ego[:, :, 0]) @
-                 inverse(ego2global[:, :, 0]) @
-                 (lidar_ego2global @ lidar2ego)[:, None])
+    lidar2img = (
+        cam2img[:, :, 0] @ inverse(cam2ego[:, :, 0]) @ inverse(
+            ego2global[:, :, 0]) @ (lidar_ego2global @ lidar2ego)[:, None])
     inputs = dict(
         imgs=(raw * 255 - mean) / std,
         imgs_raw=raw,
@@ -143,8 +157,9 @@ def make_batch(b=2, cam_names=CAMS[:3], frame_ids=(0, -1, 1), h=64, w=64,
 
 
 def grad_norm(module):
-    grads = [p.grad.abs().sum() for p in module.parameters()
-             if p.grad is not None]
+    grads = [
+        p.grad.abs().sum() for p in module.parameters() if p.grad is not None
+    ]
     return float(sum(grads)) if grads else 0.0
 
 
@@ -159,8 +174,8 @@ def test_loss_keys_and_gradients(bev):
     assert all(torch.isfinite(v) and v.requires_grad for v in losses.values())
     assert losses['loss_photometric'] > 0
     sum(losses.values()).backward()
-    parts = ['backbone', 'depth_head', 'pose_net'] + (['bev_encoder']
-                                                      if bev else [])
+    parts = ['backbone', 'depth_head', 'pose_net'
+             ] + (['bev_encoder'] if bev else [])
     for part in parts:
         assert grad_norm(getattr(model, part)) > 0, part
     if bev:
@@ -180,9 +195,8 @@ def test_predict_gives_metric_depth_per_camera():
     assert depth.shape == (6, 64, 64)
     assert (depth >= 0.5).all() and (depth <= 40.0).all()
     disp = model._forward(inputs, samples)['disp']
-    assert [tuple(d.shape)
-            for d in disp] == [(1, 6, 1, 64 // 2**s, 64 // 2**s)
-                               for s in range(4)]
+    assert [tuple(d.shape) for d in disp] == [(1, 6, 1, 64 // 2**s, 64 // 2**s)
+                                              for s in range(4)]
 
 
 def test_batch_elements_are_independent():
@@ -204,8 +218,8 @@ def test_previous_frame_feeds_the_bev_only_with_temporal_bev():
     changed['imgs'] = inputs['imgs'].clone()
     changed['imgs'][:, :, 1] = torch.randn_like(changed['imgs'][:, :, 1])
     for temporal_bev in (True, False):
-        model = build(
-            tiny_model_cfg(CAMS[:3], temporal_bev=temporal_bev)).eval()
+        model = build(tiny_model_cfg(CAMS[:3],
+                                     temporal_bev=temporal_bev)).eval()
         with torch.no_grad():
             ref = model._forward(inputs, samples)['disp'][0]
             out = model._forward(changed, samples)['disp'][0]
@@ -227,9 +241,11 @@ def test_spatial_sources_use_the_extrinsics():
         for s in range(2):
             T = src['T'][0, i, s]
             # the neighbour whose image was picked
-            j = [k for k in range(3)
-                 if torch.equal(src['img'][0, i, s], inputs['imgs_raw'][0, k,
-                                                                        0])]
+            j = [
+                k for k in range(3)
+                if torch.equal(src['img'][0, i, s], inputs['imgs_raw'][0, k,
+                                                                       0])
+            ]
             assert len(j) == 1 and j[0] != i
             p_i = inverse(cam2global[i]) @ point
             p_j = inverse(cam2global[j[0]]) @ point
@@ -257,8 +273,8 @@ def test_bad_batches_give_clear_errors():
             tiny_model_cfg(
                 CAMS[:3],
                 bev=False,
-                depth_head=dict(tiny_model_cfg(CAMS)['depth_head'],
-                                use_bev=True)))
+                depth_head=dict(
+                    tiny_model_cfg(CAMS)['depth_head'], use_bev=True)))
 
 
 def test_checkpoint_from_another_architecture_is_refused():
@@ -269,8 +285,9 @@ def test_checkpoint_from_another_architecture_is_refused():
                          model.state_dict().values()):
         assert torch.equal(v, w), k
     camera_only = build(tiny_model_cfg(CAMS[:3], bev=False))
-    with pytest.raises(RuntimeError, match='another architecture.*'
-                       'bev_encoder'):
+    with pytest.raises(
+            RuntimeError, match='another architecture.*'
+            'bev_encoder'):
         model.load_state_dict(camera_only.state_dict(), strict=False)
     wider = tiny_model_cfg(CAMS[:3])
     wider['depth_head'] = dict(wider['depth_head'], head_dims=4, grid=(3, 3))
@@ -291,9 +308,8 @@ def test_non_finite_loss_skips_the_update(monkeypatch):
     monkeypatch.setattr(model.smooth_loss, 'forward',
                         lambda disp, img: disp.sum() * float('nan'))
     warnings = []
-    monkeypatch.setattr(
-        'projects.bevscope.models.bevscope.print_log',
-        lambda msg, **kwargs: warnings.append(msg))
+    monkeypatch.setattr('projects.bevscope.models.bevscope.print_log',
+                        lambda msg, **kwargs: warnings.append(msg))
     losses = model.loss(inputs, samples)
     assert warnings and 'loss_smooth' in warnings[0]
     assert all(v == 0 for v in losses.values())
@@ -302,3 +318,147 @@ def test_non_finite_loss_skips_the_update(monkeypatch):
     for k, v in model.named_parameters():
         assert torch.equal(v, before[k]), k
     assert str(optim.state_dict()) == str(moments)
+
+
+# ----------------------------------------------------------------------
+# on the generated synthetic world
+# ----------------------------------------------------------------------
+CONFIG = Path(__file__).resolve().parents[2] / 'configs' / \
+    'bevscope_bevformer_synthetic.py'
+TINY = dict(
+    backbone=dict(base_channels=8),
+    img_neck=dict(out_channels=16),
+    bev_encoder=dict(
+        embed_dims=16,
+        bev_h=8,
+        bev_w=8,
+        num_layers=1,
+        num_heads=2,
+        num_points_in_pillar=2,
+        num_points_spatial=2,
+        num_points_temporal=2,
+        feedforward_channels=32,
+        dropout=0.0),
+    depth_head=dict(
+        patch_size=4,
+        grid=(2, 3),
+        num_layers=1,
+        head_dims=8,
+        dec_channels=(4, 8, 8, 16, 16)),
+    pose_net=dict(
+        encoder=dict(base_channels=8), encoder_channels=64, dec_channels=16))
+
+
+def synthetic_cfg(infos, size=(64, 96)):
+    """The synthetic config with tiny sizes on the fixture's data."""
+    cfg = load_config(str(CONFIG))
+    cfg.merge_from_dict(dict(model=TINY))
+    for split in ('train', 'val', 'test'):
+        dataset = cfg[f'{split}_dataloader'].dataset
+        dataset.update(
+            data_root=infos['data_root'],
+            ann_file=infos['train' if split == 'train' else 'val'])
+        dataset.pipeline = [
+            dict(t, size=size) if t.type == 'SurroundResizeCrop' else t
+            for t in dataset.pipeline if t.type != 'SurroundColorJitter'
+        ]
+    return cfg
+
+
+def test_true_depth_and_motion_minimise_the_photometric_loss(synthetic_infos):
+    """The source assembly and warp agree with the rendered world."""
+    cfg = synthetic_cfg(synthetic_infos, size=(96, 160))
+    dataset = DATASETS.build(cfg.train_dataloader.dataset)
+    model = build(cfg.model)
+    batch = model.data_preprocessor(pseudo_collate([dataset[0]]), True)
+    inputs = batch['inputs']
+    info = dataset.get_data_info(0)
+    depth = []
+    for cam in cfg.model.cam_names:
+        path = Path(info['images'][cam]['img_path'])
+        dense = load_dense_depth(
+            synthetic_infos['data_root'],
+            str(path.relative_to(synthetic_infos['data_root'])))
+        dense = torch.from_numpy(dense)[None, None]
+        dense = F.interpolate(dense, inputs['imgs'].shape[-2:])[0]
+        depth.append(
+            torch.where(dense > 0, dense, torch.full_like(dense, 1e3)))
+    depth = torch.stack(depth)[None]
+    cam2global = inputs['ego2global'] @ inputs['cam2ego']
+    truth = {
+        t: inverse(cam2global[:, :, t]) @ cam2global[:, :, 0]
+        for t in (1, 2)
+    }
+    plain = MODELS.build(dict(type='PhotometricLoss', automask=False))
+
+    def loss(sources, scale):
+        model.sources = (sources, )
+        src = model._photo_sources(inputs, [0, -1, 1],
+                                   truth if sources == 'temporal' else {})
+        b, n, s = src['img'].shape[:3]
+        h, w = depth.shape[-2:]
+        out = warp(
+            src['img'].flatten(0, 2),
+            (depth * scale)[:, :, None].expand(-1, -1, s, -1, -1,
+                                               -1).flatten(0, 2),
+            inputs['cam2img'][:, :, :1].expand(-1, -1, s, -1,
+                                               -1).flatten(0, 2),
+            src['K'].flatten(0, 2), src['T'].flatten(0, 2))
+        return plain(inputs['imgs_raw'][:, :, 0].flatten(0, 1),
+                     out['img'].view(b * n, s, 3, h,
+                                     w), out['valid'].view(b * n, s, 1, h, w))
+
+    for sources in ('temporal', 'spatial'):
+        true = loss(sources, 1.0)
+        assert true < 0.7 * min(loss(sources, 0.5), loss(sources, 2.0)), \
+            sources
+
+
+def test_smoke_training_on_synthetic_world(synthetic_infos):
+    cfg = synthetic_cfg(synthetic_infos)
+    dataset = DATASETS.build(cfg.train_dataloader.dataset)
+    model = build(cfg.model)
+    data = pseudo_collate([dataset[0]])
+    losses = model.loss(**model.data_preprocessor(data, True))
+    sum(losses.values()).backward()
+    for part in ('backbone', 'img_neck', 'bev_encoder', 'depth_head',
+                 'pose_net'):
+        assert grad_norm(getattr(model, part)) > 0, part
+    optim = OptimWrapper(torch.optim.Adam(model.parameters(), lr=1e-3))
+    optim.zero_grad()
+    logs = [model.train_step(data, optim)['loss'] for _ in range(8)]
+    assert all(math.isfinite(v) for v in logs)
+    assert min(logs[-2:]) < 0.9 * logs[0], logs
+
+
+def test_resume_continues_exactly(synthetic_infos, tmp_path):
+    """Nothing hides in the model: a resumed run ends where a whole one does.
+    """
+
+    def run(work_dir, resume_from=None):
+        cfg = synthetic_cfg(synthetic_infos)
+        cfg.train_dataloader.update(num_workers=0, persistent_workers=False)
+        cfg.update(
+            work_dir=str(work_dir),
+            train_cfg=dict(type='IterBasedTrainLoop', max_iters=3),
+            param_scheduler=dict(
+                type='MultiStepLR', by_epoch=False, milestones=[2]),
+            val_dataloader=None,
+            val_cfg=None,
+            val_evaluator=None,
+            test_dataloader=None,
+            test_cfg=None,
+            test_evaluator=None,
+            load_from=resume_from,
+            resume=resume_from is not None)
+        cfg.default_hooks.update(
+            checkpoint=dict(type='CheckpointHook', interval=1, by_epoch=False),
+            logger=dict(type='LoggerHook', interval=1))
+        runner = Runner.from_cfg(cfg)
+        runner.train()
+        return runner.model.state_dict()
+
+    whole = run(tmp_path / 'whole')
+    resumed = run(tmp_path / 'resumed', str(tmp_path / 'whole' / 'iter_2.pth'))
+    for key, value in whole.items():
+        assert torch.equal(value, resumed[key]), key

@@ -1,10 +1,16 @@
 """Properties of the pure tensor geometry."""
 import math
+import os.path as osp
 
+import cv2
+import numpy as np
 import pytest
 import torch
+from nuscenes.nuscenes import NuScenes
+from pyquaternion import Quaternion
 
 from projects.bevscope.models import geometry as geo
+from projects.bevscope.synthetic import load_dense_depth, load_instance_mask
 
 
 def intrinsics(b, h, w, focal=0.8, dtype=torch.float32):
@@ -209,3 +215,53 @@ def test_geometry_keeps_dtype_and_precision_in_bfloat16():
     # bfloat16 pixel coordinates near u = 639 would be off by up to 2 px,
     # which on a random image changes values by ~0.3, not by rounding.
     assert (out['img'].float() - src.float()).abs().max() < 1e-2
+
+
+def test_warp_reproduces_synthetic_frame(synthetic_root):
+    """A rendered sweep warped with true depth and poses matches the next."""
+    nusc = NuScenes('v1.0-mini', dataroot=synthetic_root, verbose=False)
+
+    def cam2global(sd):
+        mats = []
+        for table, key in [('ego_pose', 'ego_pose_token'),
+                           ('calibrated_sensor', 'calibrated_sensor_token')]:
+            rec = nusc.get(table, sd[key])
+            mat = np.eye(4)
+            mat[:3, :3] = Quaternion(rec['rotation']).rotation_matrix
+            mat[:3, 3] = rec['translation']
+            mats.append(mat)
+        return torch.from_numpy(mats[0] @ mats[1]).float()
+
+    def image(sd):
+        rgb = cv2.imread(osp.join(synthetic_root, sd['filename']))[..., ::-1]
+        return torch.from_numpy(rgb.copy()).permute(2, 0, 1)[None] / 255.0
+
+    # Side cameras: the ego's forward motion moves their images most.
+    for cam in ('CAM_FRONT_LEFT', 'CAM_BACK_LEFT'):
+        tgt = nusc.get('sample_data', nusc.sample[1]['data'][cam])
+        src = nusc.get('sample_data', tgt['next'])
+        cs = nusc.get('calibrated_sensor', tgt['calibrated_sensor_token'])
+        K = torch.eye(4)
+        K[:3, :3] = torch.tensor(cs['camera_intrinsic'])
+        depth = torch.from_numpy(
+            load_dense_depth(synthetic_root, tgt['filename']))
+        static = torch.from_numpy(
+            load_instance_mask(synthetic_root, tgt['filename']) == 0)
+        T = torch.linalg.inv(cam2global(src)) @ cam2global(tgt)
+
+        def error(motion):
+            out = geo.warp(
+                image(src),
+                depth.clamp(min=0.1)[None, None], K[None], K[None],
+                motion[None])
+            mask = out['valid'][0, 0] & static & (depth > 0)
+            diff = (out['img'] - image(tgt)).abs().mean(1)[0]
+            return diff[mask].mean(), mask.float().mean()
+
+        warped, coverage = error(T)
+        unwarped, _ = error(torch.eye(4))
+        assert coverage > 0.5
+        # JPEG and texture aliasing at 160x90 leave ~0.012 mean abs error.
+        assert warped < 0.02
+        assert warped < 0.5 * unwarped
+        assert warped < 0.5 * error(torch.linalg.inv(T))[0]

@@ -17,7 +17,9 @@ ENCODER = dict(
 def make_net(**kwargs) -> SurroundPoseNet:
     torch.manual_seed(0)
     cfg = dict(
-        encoder=ENCODER, encoder_channels=64, dec_channels=16,
+        encoder=ENCODER,
+        encoder_channels=64,
+        dec_channels=16,
         output_scale=1.0)
     cfg.update(kwargs)
     return SurroundPoseNet(**cfg).eval()
@@ -47,9 +49,10 @@ def test_outputs_are_rigid_motions(pose_mode, b, n):
     eye = torch.eye(3).expand_as(rot)
     assert torch.allclose(rot @ rot.transpose(-1, -2), eye, atol=1e-5)
     assert torch.allclose(torch.det(rot), torch.ones(b, n), atol=1e-5)
-    assert torch.allclose(motion[..., 3, :],
-                          torch.tensor([0., 0., 0., 1.]).expand(b, n, 4),
-                          atol=1e-6)
+    assert torch.allclose(
+        motion[..., 3, :],
+        torch.tensor([0., 0., 0., 1.]).expand(b, n, 4),
+        atol=1e-6)
     assert out['axisangle'].shape[1] == (1 if pose_mode == 'joint' else n)
 
 
@@ -58,8 +61,8 @@ def test_earlier_source_is_the_inverse_of_the_swapped_pair():
     a, b, cams = images(2, 3, 0), images(2, 3, 1), rig(3).expand(2, 3, 4, 4)
     before = net(a, b, -1, cams)['cam_T_cam']  # T_b_from_a, b earlier
     after = net(b, a, 1, cams)['cam_T_cam']  # T_a_from_b, a later
-    assert torch.allclose(before @ after, torch.eye(4).expand(2, 3, 4, 4),
-                          atol=1e-5)
+    assert torch.allclose(
+        before @ after, torch.eye(4).expand(2, 3, 4, 4), atol=1e-5)
     # And the motion is not trivially the identity.
     assert (after - torch.eye(4)).abs().max() > 1e-3
 

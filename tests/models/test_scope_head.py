@@ -119,8 +119,7 @@ def test_camera_count_independence_and_errors():
     with pytest.raises(ValueError, match='needs a BEV feature'):
         head(make_feats(1, 2, 64, 64), None)
     with pytest.raises(ValueError, match='divisible by 32'):
-        head(make_feats(1, 2, 64, 64)[:4] + [torch.randn(1, 2, 32, 3, 3)],
-             bev)
+        head(make_feats(1, 2, 64, 64)[:4] + [torch.randn(1, 2, 32, 3, 3)], bev)
     with pytest.raises(ValueError, match='patch_size'):
         make_head(bev_shape=(10, 12))
     with pytest.raises(ValueError, match='bev_channels and bev_shape'):

@@ -1,9 +1,7 @@
 # nuScenes surround-view depth: 6 cameras x {t, t-1, t+1}, 352x640 input.
 # Info files from `python tools/create_data.py nuscenes --root-path
 # data/nuscenes --version v1.0-trainval`; paths are relative to data_root.
-custom_imports = dict(
-    imports=['projects.bevscope'], allow_failed_imports=False)
-
+# The model base config holds custom_imports (projects.bevscope).
 dataset_type = 'SurroundDepthDataset'
 data_root = 'data/nuscenes/'
 backend_args = None

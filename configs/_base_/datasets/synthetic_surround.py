@@ -10,12 +10,10 @@ img_size = (96, 160)
 
 resize = dict(type='SurroundResizeCrop', size=img_size)
 train_pipeline = [
-    resize if t['type'] == resize['type'] else t
-    for t in _base_.train_pipeline
+    resize if t['type'] == resize['type'] else t for t in _base_.train_pipeline
 ]
 test_pipeline = [
-    resize if t['type'] == resize['type'] else t
-    for t in _base_.test_pipeline
+    resize if t['type'] == resize['type'] else t for t in _base_.test_pipeline
 ]
 train_dataloader = dict(
     dataset=dict(data_root=data_root, pipeline=train_pipeline))

@@ -4,6 +4,10 @@
 # ResNet18 pose net gives each camera's motion. Loss weights from the
 # paper's appendix: SSIM 0.85, smoothness 1e-3, pose and depth consistency
 # 1e-4. The top config sets ``cam_names`` from the dataset config.
+# init_depth (project choice): the untrained head predicts 10 m rather than
+# the sigmoid's 0.2 m, so that neighbouring views overlap from the start and
+# the spatial loss anchors the metric scale before the small metric pulls of
+# the consistency losses can drive the disparity into saturation.
 _base_ = ['../bev_encoders/bevformer_base.py']
 
 model = dict(
@@ -52,4 +56,5 @@ model = dict(
     sources=('temporal', 'spatial'),
     temporal_bev=True,
     min_depth=0.1,
-    max_depth=80.0)
+    max_depth=80.0,
+    init_depth=10.0)

@@ -1,7 +1,6 @@
 # 5 epochs (paper appendix), Adam at 1e-4 as in Monodepth2 / SurroundDepth,
 # x0.1 for the last epoch.
-optim_wrapper = dict(
-    type='OptimWrapper', optimizer=dict(type='Adam', lr=1e-4))
+optim_wrapper = dict(type='OptimWrapper', optimizer=dict(type='Adam', lr=1e-4))
 param_scheduler = [
     dict(type='MultiStepLR', by_epoch=True, milestones=[4], gamma=0.1)
 ]

@@ -12,16 +12,16 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import torch
 import torch.nn.functional as F
+from mmdet3d.models.detectors import Base3DDetector
+from mmdet3d.registry import MODELS
+from mmdet3d.structures.det3d_data_sample import SampleList
+from mmdet3d.utils import ConfigType, OptConfigType, OptMultiConfig
 from mmengine.dist import all_reduce
 from mmengine.logging import print_log
 from mmengine.structures import PixelData
 from torch import Tensor
 
-from mmdet3d.models.detectors import Base3DDetector
-from mmdet3d.registry import MODELS
-from mmdet3d.structures.det3d_data_sample import SampleList
-from mmdet3d.utils import ConfigType, OptConfigType, OptMultiConfig
-from .geometry import disp_to_depth, inverse, warp
+from .geometry import depth_to_disp, disp_to_depth, inverse, warp
 from .losses import AdaptivePhotometricLoss
 from .losses.depth_consistency import ring_pairs
 
@@ -87,6 +87,9 @@ class BEVScope(Base3DDetector):
             when frame -1 is in the batch. Defaults to True.
         min_depth (float): Depth of disparity 1, metres. Defaults to 0.1.
         max_depth (float): Depth of disparity 0, metres. Defaults to 80.0.
+        init_depth (float, optional): Depth the untrained head predicts
+            (sets ``depth_head.disp_init``). Defaults to None (sigmoid 0.5,
+            about 2 * min_depth).
         data_preprocessor (dict, optional): Data preprocessor config.
         init_cfg (dict or list[dict], optional): Initialization config.
     """
@@ -106,6 +109,7 @@ class BEVScope(Base3DDetector):
                  temporal_bev: bool = True,
                  min_depth: float = 0.1,
                  max_depth: float = 80.0,
+                 init_depth: Optional[float] = None,
                  data_preprocessor: OptConfigType = None,
                  init_cfg: OptMultiConfig = None) -> None:
         super().__init__(
@@ -133,6 +137,12 @@ class BEVScope(Base3DDetector):
             in_channels=[stem_channels] + stage_channels,
             num_cams=len(self.cam_names),
             use_bev=bev_encoder is not None)
+        if init_depth is not None:
+            if not min_depth < init_depth < max_depth:
+                raise ValueError(f'BEVScope: init_depth={init_depth} must lie '
+                                 f'in ({min_depth}, {max_depth})')
+            head['disp_init'] = float(
+                depth_to_disp(torch.tensor(init_depth), min_depth, max_depth))
         if bev_encoder is not None:
             self.bev_encoder = MODELS.build(bev_encoder)
             head.update(
@@ -146,8 +156,7 @@ class BEVScope(Base3DDetector):
         self.pose_net = MODELS.build(pose_net)
         self.photometric_loss = MODELS.build(photometric_loss)
         self.smooth_loss = MODELS.build(smooth_loss)
-        self.pose_loss = None if pose_loss is None else MODELS.build(
-            pose_loss)
+        self.pose_loss = None if pose_loss is None else MODELS.build(pose_loss)
         self.depth_cons_loss = None if depth_cons_loss is None else \
             MODELS.build(depth_cons_loss)
 
@@ -157,8 +166,9 @@ class BEVScope(Base3DDetector):
     def _backbone_channels(self) -> Tuple[int, List[int]]:
         """Channels of the stem and of each stage of the ResNet backbone."""
         bb = self.backbone
-        if not all(hasattr(bb, a) for a in ('res_layers', 'maxpool', 'block',
-                                            'stem_channels')):
+        if not all(
+                hasattr(bb, a)
+                for a in ('res_layers', 'maxpool', 'block', 'stem_channels')):
             raise TypeError(f'BEVScope needs an mmdet ResNet backbone (stem '
                             f'feature at stride 2), got {type(bb).__name__}')
         stages = [
@@ -211,8 +221,7 @@ class BEVScope(Base3DDetector):
             img_feats=[f.view(b, n, *f.shape[1:]) for f in feats],
             mlvl_feats=[f.view(b, n, *f.shape[1:]) for f in mlvl])
 
-    def _prev_bev(self, inputs: dict,
-                  prev: int) -> Tuple[Tensor, Tensor]:
+    def _prev_bev(self, inputs: dict, prev: int) -> Tuple[Tensor, Tensor]:
         """BEV of frame t-1 (no gradient) and the current->previous motion.
 
         The previous "LiDAR" frame is the keyframe's LiDAR mounting placed
@@ -259,8 +268,7 @@ class BEVScope(Base3DDetector):
                 prev_bev, curr2prev = self._prev_bev(inputs,
                                                      frame_ids.index(-1))
             bev = self.bev_encoder(feats['mlvl_feats'], inputs['lidar2img'],
-                                   tuple(imgs.shape[-2:]), prev_bev,
-                                   curr2prev)
+                                   tuple(imgs.shape[-2:]), prev_bev, curr2prev)
         return self.depth_head(feats['img_feats'], bev)
 
     # ------------------------------------------------------------------
@@ -343,9 +351,9 @@ class BEVScope(Base3DDetector):
                 inputs['cam2ego'][:, :, 0]
             nbrs = self._neighbours(inputs['cam2ego'][0, :, 0])
             for k in range(max(len(v) for v in nbrs)):
-                idx = torch.tensor([v[k % len(v)] if v else i
-                                    for i, v in enumerate(nbrs)],
-                                   device=raw.device)
+                idx = torch.tensor(
+                    [v[k % len(v)] if v else i for i, v in enumerate(nbrs)],
+                    device=raw.device)
                 # camera i at t -> neighbour j at t
                 T_sp = inverse(cam2global[:, idx]) @ cam2global
                 if 'spatial' in self.sources:
@@ -426,7 +434,8 @@ class BEVScope(Base3DDetector):
             for k, v in losses.items()
         }
 
-    def loss(self, inputs: dict, data_samples: SampleList) -> Dict[str, Tensor]:
+    def loss(self, inputs: dict,
+             data_samples: SampleList) -> Dict[str, Tensor]:
         """Self-supervised losses of a batch.
 
         Args:
@@ -447,8 +456,9 @@ class BEVScope(Base3DDetector):
         disps = self._predict_disp(inputs, frame_ids)['disp']
         imgs, cam2ego = inputs['imgs'], inputs['cam2ego'][:, :, 0]
         motions = {
-            t: self.pose_net(imgs[:, :, 0], imgs[:, :, t], frame_ids[t],
-                             cam2ego)['cam_T_cam']
+            t:
+            self.pose_net(imgs[:, :, 0], imgs[:, :, t], frame_ids[t],
+                          cam2ego)['cam_T_cam']
             for t in range(1, len(frame_ids)) if temporal
         }
         src = self._photo_sources(inputs, frame_ids, motions)
@@ -456,9 +466,8 @@ class BEVScope(Base3DDetector):
             loss_photometric=self._photometric(inputs, disps, src),
             loss_smooth=self._smoothness(inputs['imgs_raw'][:, :, 0], disps))
         if self.pose_loss is not None and motions:
-            losses['loss_pose'] = torch.stack([
-                self.pose_loss(m, cam2ego) for m in motions.values()
-            ]).mean()
+            losses['loss_pose'] = torch.stack(
+                [self.pose_loss(m, cam2ego) for m in motions.values()]).mean()
         if self.depth_cons_loss is not None:
             depth = disp_to_depth(disps[0], self.min_depth,
                                   self.max_depth).depth
@@ -469,10 +478,11 @@ class BEVScope(Base3DDetector):
     # ------------------------------------------------------------------
     # inference
     # ------------------------------------------------------------------
-    def _forward(self,
-                 inputs: dict,
-                 data_samples: Optional[SampleList] = None
-                 ) -> Dict[str, List[Tensor]]:
+    def _forward(
+            self,
+            inputs: dict,
+            data_samples: Optional[SampleList] = None
+    ) -> Dict[str, List[Tensor]]:
         """Network forward without losses.
 
         Args:

@@ -17,12 +17,12 @@ output is always ``T_src_from_tgt``.
 from typing import Dict, Optional
 
 import torch
+from mmdet3d.registry import MODELS
+from mmdet3d.utils import ConfigType, OptMultiConfig
 from mmengine.model import BaseModule
 from mmengine.runner.checkpoint import CheckpointLoader, load_state_dict
 from torch import Tensor, nn
 
-from mmdet3d.registry import MODELS
-from mmdet3d.utils import ConfigType, OptMultiConfig
 from .geometry import conjugate, inverse, pose_vec_to_mat
 
 
@@ -67,9 +67,8 @@ class SurroundPoseNet(BaseModule):
         self.encoder = MODELS.build(encoder)
         self.decoder = nn.Sequential(
             nn.Conv2d(encoder_channels, dec_channels, 1), nn.ReLU(True),
-            nn.Conv2d(dec_channels, dec_channels, 3, padding=1),
-            nn.ReLU(True), nn.Conv2d(dec_channels, dec_channels, 3,
-                                     padding=1), nn.ReLU(True),
+            nn.Conv2d(dec_channels, dec_channels, 3, padding=1), nn.ReLU(True),
+            nn.Conv2d(dec_channels, dec_channels, 3, padding=1), nn.ReLU(True),
             nn.Conv2d(dec_channels, 6, 1))
 
     def init_weights(self) -> None:

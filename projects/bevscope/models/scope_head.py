@@ -14,11 +14,10 @@ from typing import Dict, List, Optional, Sequence, Tuple
 
 import torch
 import torch.nn.functional as F
-from mmengine.model import BaseModule
-from torch import Tensor, nn
-
 from mmdet3d.registry import MODELS
 from mmdet3d.utils import OptMultiConfig
+from mmengine.model import BaseModule
+from torch import Tensor, nn
 
 
 class FusionLayer(nn.Module):
@@ -94,9 +93,9 @@ class ScaleFusion(nn.Module):
 
     def __init__(self, in_channels: int, grid: Tuple[int, int], num_cams: int,
                  num_layers: int, head_dims: int, mlp_ratio: float,
-                 bev_channels: Optional[int],
-                 bev_tokens: Optional[Tuple[int, int]], patch_size: int,
-                 patch_embed: bool) -> None:
+                 bev_channels: Optional[int], bev_tokens: Optional[Tuple[int,
+                                                                         int]],
+                 patch_size: int, patch_embed: bool) -> None:
         super().__init__()
         self.grid = tuple(grid)
         self.bev_tokens = bev_tokens
@@ -111,8 +110,7 @@ class ScaleFusion(nn.Module):
             nn.BatchNorm2d(in_channels), nn.ReLU(inplace=True))
         num_img = self.grid[0] * self.grid[1]
         self.img_pos = nn.Parameter(torch.zeros(1, 1, num_img, in_channels))
-        self.cam_embed = nn.Parameter(
-            torch.zeros(1, num_cams, 1, in_channels))
+        self.cam_embed = nn.Parameter(torch.zeros(1, num_cams, 1, in_channels))
         if bev_channels is not None:
             if patch_embed:
                 self.bev_embed = nn.Conv2d(
@@ -129,8 +127,10 @@ class ScaleFusion(nn.Module):
             FusionLayer(in_channels, num_heads, mlp_ratio)
             for _ in range(num_layers))
         self.norm = nn.LayerNorm(in_channels)
-        for param in (self.img_pos, self.cam_embed) + (
-            (self.bev_pos, ) if bev_channels is not None else ()):
+        embeds = [self.img_pos, self.cam_embed]
+        if bev_channels is not None:
+            embeds.append(self.bev_pos)
+        for param in embeds:
             nn.init.trunc_normal_(param, std=0.02)
 
     def embed_bev(self, bev: Tensor) -> Tensor:
@@ -227,6 +227,11 @@ class ScopeHead(BaseModule):
         dec_channels (Sequence[int]): Decoder channels, finest first.
             Defaults to (16, 32, 64, 128, 256).
         num_scales (int): Output scales. Defaults to 4.
+        disp_init (float, optional): Initial sigmoid disparity in (0, 1):
+            the bias of the disparity convolutions is set to its logit, so
+            training starts at that depth instead of the sigmoid's 0.5
+            (0.2 m for a 0.1-80 m range, where no neighbouring views
+            overlap). Defaults to None (PyTorch's initialisation).
         init_cfg (dict or list[dict], optional): Initialization config.
     """
 
@@ -245,8 +250,12 @@ class ScopeHead(BaseModule):
                  mlp_ratio: float = 2.0,
                  dec_channels: Sequence[int] = (16, 32, 64, 128, 256),
                  num_scales: int = 4,
+                 disp_init: Optional[float] = None,
                  init_cfg: OptMultiConfig = None) -> None:
         super().__init__(init_cfg=init_cfg)
+        if disp_init is not None and not 0 < disp_init < 1:
+            raise ValueError(f'disp_init must be in (0, 1), got {disp_init}')
+        self.disp_init = disp_init
         if len(dec_channels) != len(in_channels):
             raise ValueError(f'dec_channels {tuple(dec_channels)} and '
                              f'in_channels {tuple(in_channels)} differ in '
@@ -271,26 +280,27 @@ class ScopeHead(BaseModule):
         if fusion_levels is None:
             fusion_levels = range(len(in_channels))
         self.fusion_levels = [int(i) for i in fusion_levels]
+        fusion = dict(
+            grid=grid,
+            num_cams=num_cams,
+            num_layers=num_layers,
+            head_dims=head_dims,
+            mlp_ratio=mlp_ratio,
+            bev_channels=bev_channels if use_bev else None,
+            bev_tokens=bev_tokens,
+            patch_size=patch_size,
+            patch_embed=patch_embed)
         self.fusions = nn.ModuleDict({
-            str(i): ScaleFusion(
-                self.in_channels[i],
-                grid,
-                num_cams,
-                num_layers,
-                head_dims,
-                mlp_ratio,
-                bev_channels if use_bev else None,
-                bev_tokens,
-                patch_size,
-                patch_embed)
+            str(i):
+            ScaleFusion(self.in_channels[i], **fusion)
             for i in self.fusion_levels
         })
         num_levels = len(in_channels)
         self.upconvs0 = nn.ModuleList()
         self.upconvs1 = nn.ModuleList()
         for i in range(num_levels):
-            c_in = (self.in_channels[-1]
-                    if i == num_levels - 1 else dec_channels[i + 1])
+            last = i == num_levels - 1
+            c_in = self.in_channels[-1] if last else dec_channels[i + 1]
             self.upconvs0.append(ConvELU(c_in, dec_channels[i]))
             c_skip = self.in_channels[i - 1] if i > 0 else 0
             self.upconvs1.append(
@@ -299,6 +309,20 @@ class ScopeHead(BaseModule):
             nn.Sequential(
                 nn.ReflectionPad2d(1), nn.Conv2d(dec_channels[s], 1, 3))
             for s in range(num_scales))
+        self._init_disp_bias()
+
+    def _init_disp_bias(self) -> None:
+        """Set the disparity biases to ``logit(disp_init)``."""
+        if self.disp_init is None:
+            return
+        logit = torch.logit(torch.tensor(self.disp_init)).item()
+        for conv in self.disp_convs:
+            nn.init.constant_(conv[1].bias, logit)
+
+    def init_weights(self) -> None:
+        """Apply ``init_cfg``, then the disparity bias."""
+        super().init_weights()
+        self._init_disp_bias()
 
     def fuse(self, img_feats: List[Tensor],
              bev_feat: Optional[Tensor]) -> List[Tensor]:
@@ -372,15 +396,12 @@ class ScopeHead(BaseModule):
             if feat.shape[2] != c:
                 raise ValueError(f'feature level {level} has {feat.shape[2]} '
                                  f'channels, ScopeHead expects {c}')
-            if level and feat.shape[-2:] != torch.Size(
-                    (img_feats[level - 1].shape[-2] // 2,
-                     img_feats[level - 1].shape[-1] // 2)):
+            finer = img_feats[level - 1].shape[-2:]
+            if level and feat.shape[-2:] != (finer[0] // 2, finer[1] // 2):
                 raise ValueError(
                     'ScopeHead needs each feature level at half the previous '
                     f'one; level {level} is {tuple(feat.shape[-2:])} after '
-                    f'{tuple(img_feats[level - 1].shape[-2:])} (input size '
-                    'must be divisible by 32)')
+                    f'{tuple(finer)} (input size must be divisible by 32)')
         feats = self.fuse(img_feats, bev_feat)
         disps = self.decode([f.flatten(0, 1) for f in feats])
-        return dict(
-            disp=[d.view(b, n, *d.shape[1:]) for d in disps])
+        return dict(disp=[d.view(b, n, *d.shape[1:]) for d in disps])

@@ -209,6 +209,7 @@ def stem_of(filename: str) -> Tuple[str, str]:
 
 
 def _write_png(path: str, image: np.ndarray) -> None:
+    """Write a PNG, creating its folder; raise OSError if cv2 cannot."""
     os.makedirs(osp.dirname(path), exist_ok=True)
     if not cv2.imwrite(path, image):
         raise OSError(f'could not write {path}')
@@ -592,6 +593,7 @@ def generate(out: str,
 
 def _generate_into(root: str, cfg: SyntheticConfig, workers: int,
                    progress: bool) -> None:
+    """Render every scene into ``root`` and write the tables beside."""
     offsets, tasks = [], []
     total = 0
     for scene in range(cfg.scenes):

@@ -390,8 +390,6 @@ class SampleConverter:
                 img['cam2ego'])
             lidar2cam = np.linalg.inv(cam2global) @ lidar2global
             img['lidar2cam'] = lidar2cam.tolist()
-            img['lidar2img'] = (
-                np.asarray(img['cam2img']) @ lidar2cam).tolist()
             for key in ADJACENT_KEYS.values():
                 token = self.adjacent_token(sample, cam, key)
                 img[key] = self.camera_frame(token) if token else None
@@ -539,8 +537,9 @@ def create_surround_infos(root_path: str,
     ``lidar_points`` (``lidar_path``, ``lidar2ego``, ``num_pts_feats``,
     ``sample_data_token``, ``timestamp``), ``images`` (per camera
     ``img_path``, ``height``, ``width``, ``cam2img``, ``cam2ego``,
-    ``ego2global`` at that camera's timestamp, ``lidar2cam``, ``lidar2img``,
-    ``sample_data_token``, ``timestamp``, ``is_key_frame``), ``instances`` -
+    ``ego2global`` at that camera's timestamp, ``lidar2cam`` (keyframe LiDAR
+    -> this camera, ego-motion compensated), ``sample_data_token``,
+    ``timestamp``, ``is_key_frame``), ``instances`` -
     and ``scene_token``, ``frame_idx`` (index of the keyframe in its scene),
     ``object_speeds``, per camera ``prev`` / ``next`` (the same per-frame
     fields, or None at a recording's end) and, for val/test,

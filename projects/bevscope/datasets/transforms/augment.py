@@ -1,6 +1,7 @@
 """Geometric and photometric augmentation of surround frames."""
 from typing import Sequence, Tuple
 
+import cv2
 import mmcv
 import numpy as np
 from mmcv.transforms import BaseTransform
@@ -184,7 +185,8 @@ class SurroundColorJitter(BaseTransform):
     (spatial losses between cameras then see that difference, as they do
     on the real rig).
 
-    Required Keys: imgs (N lists of T (H, W, 3) uint8 RGB images)
+    Required Keys: imgs (N lists of T (H, W, 3) RGB images; uint8 ones are
+    rounded and saturated)
 
     Modified Keys: imgs
 
@@ -233,13 +235,11 @@ class SurroundColorJitter(BaseTransform):
         for frames in results['imgs']:
             if np.random.rand() >= self.prob:
                 continue
-            mean_luma = float(frames[0].reshape(-1, 3).mean(0) @ LUMA)
+            mean_luma = float(np.asarray(cv2.mean(frames[0])[:3]) @ LUMA)
             mat, offset = self._draw(mean_luma)
-            mat, offset = mat.T.astype(np.float32), offset.astype(np.float32)
-            frames[:] = [
-                np.clip(img.astype(np.float32) @ mat + offset, 0,
-                        255).round().astype(np.uint8) for img in frames
-            ]
+            # (3, 4) affine per pixel; cv2 rounds and saturates uint8
+            affine = np.concatenate([mat, offset[:, None]], axis=1)
+            frames[:] = [cv2.transform(img, affine) for img in frames]
         return results
 
     def __repr__(self) -> str:

@@ -43,8 +43,17 @@ class PackSurroundInputs(BaseTransform):
     def transform(self, results: dict) -> dict:
         """Pack; see the class docstring."""
         frames = results['imgs']
-        imgs = np.stack([np.stack(cam_frames) for cam_frames in frames])
-        imgs = torch.from_numpy(imgs).permute(0, 1, 4, 2, 3).contiguous()
+        shapes = {(img.shape, img.dtype) for cam in frames for img in cam}
+        if len(shapes) != 1:
+            raise ValueError(f'sample {results.get("token")}: frames differ '
+                             f'in shape or dtype {sorted(map(str, shapes))}')
+        (height, width, channels), dtype = shapes.pop()
+        imgs = np.empty((len(frames), len(frames[0]), channels, height, width),
+                        dtype)
+        for i, cam_frames in enumerate(frames):
+            for j, img in enumerate(cam_frames):
+                imgs[i, j] = img.transpose(2, 0, 1)
+        imgs = torch.from_numpy(imgs)
         if 'object_speeds' in results:
             results['object_speeds'] = np.asarray(
                 results['object_speeds'], dtype=np.float32).reshape(-1)

@@ -107,7 +107,7 @@ def min_reprojection(
         ``automask`` (B, 1, H, W) bool, a warped source wins.
     """
     if valid is not None:
-        pe = pe.masked_fill(~valid, float('inf'))
+        pe = pe.masked_fill(~valid.bool(), float('inf'))
     loss, index = pe.min(dim=1)
     n_id = 0 if pe_identity is None else pe_identity.shape[1]
     index = index + n_id
@@ -224,11 +224,12 @@ class PhotometricLoss(nn.Module):
         scales = list(warped) if isinstance(warped,
                                             (list, tuple)) else [warped]
         valids = _as_list(valid, len(scales), 'valid')
-        b, _, h, w = target.shape
         _check('target', target, (None, 3, None, None), '(B, 3, H, W)')
-        for name, x, c in [('warped', scales, 3), ('valid', valids, 1)]:
-            for x_s in x:
-                _check(name, x_s, (b, None, c, h, w), f'(B, S, {c}, H, W)')
+        b, _, h, w = target.shape
+        for warped_s, valid_s in zip(scales, valids):
+            _check('warped', warped_s, (b, None, 3, h, w), '(B, S, 3, H, W)')
+            _check('valid', valid_s, (b, warped_s.shape[1], 1, h, w),
+                   '(B, S, 1, H, W) like warped')
         _check('identity', identity, (b, None, 3, h, w), '(B, S_id, 3, H, W)')
         if not self.automask:
             identity = None
