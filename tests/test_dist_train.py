@@ -63,8 +63,11 @@ def train(tmp_path, synthetic_infos, batch, gpus):
             batch=batch,
             iters=ITERS))
     work_dir = tmp_path / config.stem
-    env = dict(os.environ, PORT=str(free_port()), PYTHON=sys.executable,
-               OMP_NUM_THREADS='1')
+    env = dict(
+        os.environ,
+        PORT=str(free_port()),
+        PYTHON=sys.executable,
+        OMP_NUM_THREADS='1')
     if gpus > 1:
         cmd = ['bash', 'tools/dist_train.sh', str(config), str(gpus)]
     else:

@@ -77,15 +77,24 @@ def use_gloo_without_cuda(cfg: Config) -> None:
     """Make a distributed config run on a CPU-only host.
 
     The configs name NCCL (the right backend for GPUs). Without CUDA,
-    torchrun needs gloo, and DistributedDataParallel must get
-    ``device_ids=None`` (mmengine passes ``[LOCAL_RANK]``, which is only valid
-    for GPU modules); so ``tools/dist_train.sh CONFIG 2`` runs on a laptop.
+    torchrun needs gloo; mmengine 0.10's pytorch launcher calls
+    ``torch.cuda.set_device`` unconditionally, so the gloo process group is
+    started here (the Runner then finds it initialised and skips its own);
+    and DistributedDataParallel must get ``device_ids=None`` (mmengine passes
+    ``[LOCAL_RANK]``, valid only for GPU modules). So
+    ``tools/dist_train.sh CONFIG 2`` runs on a laptop.
     """
     import torch
+    import torch.distributed as torch_dist
     if cfg.get('launcher', 'none') == 'none' or torch.cuda.is_available():
         return
+    if cfg.launcher != 'pytorch':
+        raise ConfigError(f'launcher "{cfg.launcher}" needs CUDA; on a CPU '
+                          'host use tools/dist_train.sh (torchrun)')
     cfg.setdefault('env_cfg', {}).setdefault('dist_cfg', {})
     cfg.env_cfg.dist_cfg.backend = 'gloo'
+    if not torch_dist.is_initialized():
+        torch_dist.init_process_group(backend='gloo', init_method='env://')
     wrapper = cfg.get('model_wrapper_cfg') or dict(
         type='MMDistributedDataParallel',
         broadcast_buffers=False,
