@@ -8,6 +8,7 @@ pose network predicts each camera's motion to the adjacent frames, and the
 photometric, smoothness, pose- and depth-consistency losses supervise it.
 """
 import logging
+from collections import OrderedDict
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import torch
@@ -16,7 +17,7 @@ from mmdet3d.models.detectors import Base3DDetector
 from mmdet3d.registry import MODELS
 from mmdet3d.structures.det3d_data_sample import SampleList
 from mmdet3d.utils import ConfigType, OptConfigType, OptMultiConfig
-from mmengine.dist import all_reduce
+from mmengine.dist import all_reduce, is_distributed
 from mmengine.logging import print_log
 from mmengine.structures import PixelData
 from torch import Tensor
@@ -433,6 +434,22 @@ class BEVScope(Base3DDetector):
             k: torch.zeros((), device=v.device, requires_grad=True)
             for k, v in losses.items()
         }
+
+    def parse_losses(
+            self, losses: Dict[str,
+                               Tensor]) -> Tuple[Tensor, Dict[str, Tensor]]:
+        """Sum the ``loss_*`` terms; log each term averaged over the ranks.
+
+        mmengine logs rank 0's own values. Averaging them (one small
+        all-reduce) makes the logged losses of N processes with batch b those
+        of one process with batch N * b, as the gradients already are.
+        """
+        loss, log_vars = super().parse_losses(losses)
+        if is_distributed():
+            values = torch.stack([v.detach() for v in log_vars.values()])
+            all_reduce(values, op='mean')
+            log_vars = OrderedDict(zip(log_vars, values))
+        return loss, log_vars
 
     def loss(self, inputs: dict,
              data_samples: SampleList) -> Dict[str, Tensor]:
