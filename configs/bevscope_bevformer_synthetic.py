@@ -5,18 +5,27 @@
 #   python tools/create_data.py nuscenes --root-path data/nuscenes-synthetic \
 #       --out-dir data/nuscenes-synthetic --version v1.0-mini
 #   python tools/train.py configs/bevscope_bevformer_synthetic.py
-# mmengine refuses two bases that set the same keys, so this lists the bases
-# of bevscope_bevformer.py with the synthetic dataset in place of nuScenes
-# and repeats its two settings (cam_names, frame t-1 for evaluation).
-_base_ = [
-    './_base_/models/bevscope.py', './_base_/datasets/synthetic_surround.py',
-    './_base_/schedules/schedule_5e.py', './_base_/default_runtime.py'
-]
+_base_ = ['./bevscope_bevformer.py']
 
+# Data: the synthetic world (configs/_base_/datasets/synthetic_surround.py
+# describes the same data for configs composed from bases).
+data_root = 'data/nuscenes-synthetic/'
+img_size = (96, 160)
+resize = dict(type='SurroundResizeCrop', size=img_size)
+train_pipeline = [
+    resize if t['type'] == resize['type'] else t
+    for t in _base_.train_pipeline
+]
+test_pipeline = [
+    resize if t['type'] == resize['type'] else t
+    for t in _base_.test_pipeline
+]
+train_dataloader = dict(
+    num_workers=2,
+    dataset=dict(data_root=data_root, pipeline=train_pipeline))
 val_dataloader = dict(
-    num_workers=2, dataset=dict(frame_ids=[0, -1], missing_adjacent='repeat'))
+    num_workers=2, dataset=dict(data_root=data_root, pipeline=test_pipeline))
 test_dataloader = val_dataloader
-train_dataloader = dict(num_workers=2)
 # The 5 epochs of the paper are ~210 steps here: a 3x learning rate after a
 # short warm-up makes them enough.
 optim_wrapper = dict(optimizer=dict(lr=3e-4))
@@ -30,7 +39,6 @@ param_scheduler = [
 # tokens, Z = 2; a quarter-width ResNet18 pose encoder.
 embed_dims = 64
 model = dict(
-    cam_names=_base_.cam_names,
     backbone=dict(depth=18, base_channels=32, init_cfg=None),
     img_neck=dict(
         out_channels=embed_dims,

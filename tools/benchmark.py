@@ -65,6 +65,10 @@ def parse_args(argv=None) -> argparse.Namespace:
         type=int,
         default=None,
         help="torch threads on CPU (default: torch's)")
+    parser.add_argument(
+        '--no-train',
+        action='store_true',
+        help='measure inference only (e.g. a large config on a small host)')
     parser.add_argument('--out', help='also write the results as JSON')
     parser.add_argument(
         '--worker',
@@ -236,6 +240,8 @@ def worker(args: argparse.Namespace) -> Dict[str, float]:
         torch.cuda.reset_peak_memory_stats()
     else:
         result['peak_infer'] = max_rss_mib() - base
+    if args.no_train:
+        return result
     model.train()
     result['train'] = timed(train_step, args.iters, device)
     if device == 'cuda':
@@ -254,6 +260,8 @@ def run_worker(args: argparse.Namespace, size: str,
     ]
     if args.threads:
         cmd += ['--threads', str(args.threads)]
+    if args.no_train:
+        cmd.append('--no-train')
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith('{')]
     if proc.returncode or not lines:
@@ -263,26 +271,33 @@ def run_worker(args: argparse.Namespace, size: str,
 
 
 def report(results: List[dict], device: str) -> str:
-    head = (f'{"size":>9} {"variant":>12} {"params M":>9} {"train s":>8} '
-            f'{"infer s":>8} {"peak train MiB":>15} {"peak infer MiB":>15}')
+    """The results as a table and the BEV / camera-only ratios."""
+    keys = [
+        k for k in ('params', 'train', 'infer', 'peak_train', 'peak_infer')
+        if k in results[0]
+    ]
+    titles = dict(
+        params='params M',
+        train='train s',
+        infer='infer s',
+        peak_train='peak train MiB',
+        peak_infer='peak infer MiB')
     rows = [
-        f'device: {device}, one sample = '
-        f'{results[0]["cameras"]} cameras', head
+        f'device: {device}, one sample = {results[0]["cameras"]} cameras',
+        f'{"size":>9} {"variant":>12} ' + ' '.join(f'{titles[k]:>15}'
+                                                   for k in keys)
     ]
     for r in results:
-        rows.append(f'{r["size"]:>9} {r["variant"]:>12} {r["params"]:9.2f} '
-                    f'{r["train"]:8.3f} {r["infer"]:8.3f} '
-                    f'{r["peak_train"]:15.0f} {r["peak_infer"]:15.0f}')
+        rows.append(f'{r["size"]:>9} {r["variant"]:>12} ' +
+                    ' '.join(f'{r[k]:15.3f}' for k in keys))
     rows.append('BEV / camera-only ratios:')
     for size in dict.fromkeys(r['size'] for r in results):
         bev, cam = (
             next(r for r in results if r['size'] == size and r['variant'] == v)
             for v in VARIANTS)
-        rows.append(f'{size:>9} params x{bev["params"] / cam["params"]:.2f}  '
-                    f'train x{bev["train"] / cam["train"]:.2f}  '
-                    f'infer x{bev["infer"] / cam["infer"]:.2f}  '
-                    f'peak train x'
-                    f'{bev["peak_train"] / max(cam["peak_train"], 1e-9):.2f}')
+        rows.append(f'{size:>9} ' +
+                    '  '.join(f'{k} x{bev[k] / max(cam[k], 1e-9):.2f}'
+                              for k in keys))
     return '\n'.join(rows)
 
 

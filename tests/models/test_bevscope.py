@@ -186,14 +186,36 @@ def test_loss_keys_and_gradients(bev):
         assert model.bev_encoder is None and not model.depth_head.use_bev
 
 
+def test_joint_pose_and_spatio_temporal_sources():
+    cfg = tiny_model_cfg(
+        CAMS[:3], sources=('temporal', 'spatial', 'spatio_temporal'))
+    cfg['pose_net'] = dict(cfg['pose_net'], pose_mode='joint')
+    model = build(cfg)
+    inputs, samples = make_batch(b=1)
+    motions = {
+        t:
+        model.pose_net(inputs['imgs'][:, :, 0], inputs['imgs'][:, :, t], f,
+                       inputs['cam2ego'][:, :, 0])['cam_T_cam']
+        for t, f in ((1, -1), (2, 1))
+    }
+    src = model._photo_sources(inputs, [0, -1, 1], motions)
+    # 2 temporal + 2 spatial + 2 x 2 spatio-temporal views per camera
+    assert src['img'].shape[2] == 8 and src['identity'].shape[2] == 2
+    losses = model.loss(inputs, samples)
+    assert all(torch.isfinite(v) for v in losses.values())
+    # one ego motion for all cameras: nothing for pose consistency to fix
+    assert losses['loss_pose'] < 1e-9
+
+
 def test_predict_gives_metric_depth_per_camera():
-    model = build(tiny_model_cfg(CAMS)).eval()
+    model = build(tiny_model_cfg(CAMS, init_depth=10.0)).eval()
     inputs, samples = make_batch(b=1, cam_names=CAMS, frame_ids=(0, -1))
     with torch.no_grad():
         out = model.predict(inputs, samples)
     depth = out[0].pred_depth.depth
     assert depth.shape == (6, 64, 64)
     assert (depth >= 0.5).all() and (depth <= 40.0).all()
+    assert 5.0 < depth.median() < 20.0  # init_depth
     disp = model._forward(inputs, samples)['disp']
     assert [tuple(d.shape) for d in disp] == [(1, 6, 1, 64 // 2**s, 64 // 2**s)
                                               for s in range(4)]
@@ -438,19 +460,15 @@ def test_resume_continues_exactly(synthetic_infos, tmp_path):
     def run(work_dir, resume_from=None):
         cfg = synthetic_cfg(synthetic_infos)
         cfg.train_dataloader.update(num_workers=0, persistent_workers=False)
-        cfg.update(
-            work_dir=str(work_dir),
-            train_cfg=dict(type='IterBasedTrainLoop', max_iters=3),
-            param_scheduler=dict(
-                type='MultiStepLR', by_epoch=False, milestones=[2]),
-            val_dataloader=None,
-            val_cfg=None,
-            val_evaluator=None,
-            test_dataloader=None,
-            test_cfg=None,
-            test_evaluator=None,
-            load_from=resume_from,
-            resume=resume_from is not None)
+        cfg.work_dir = str(work_dir)
+        cfg.train_cfg = dict(type='IterBasedTrainLoop', max_iters=3)
+        cfg.param_scheduler = dict(
+            type='MultiStepLR', by_epoch=False, milestones=[2])
+        for key in ('val_dataloader', 'val_cfg', 'val_evaluator',
+                    'test_dataloader', 'test_cfg', 'test_evaluator'):
+            cfg[key] = None
+        cfg.load_from = resume_from
+        cfg.resume = resume_from is not None
         cfg.default_hooks.update(
             checkpoint=dict(type='CheckpointHook', interval=1, by_epoch=False),
             logger=dict(type='LoggerHook', interval=1))
@@ -460,5 +478,9 @@ def test_resume_continues_exactly(synthetic_infos, tmp_path):
 
     whole = run(tmp_path / 'whole')
     resumed = run(tmp_path / 'resumed', str(tmp_path / 'whole' / 'iter_2.pth'))
+    # it did resume: only the last iteration ran again
+    assert sorted(p.name for p in (tmp_path / 'resumed').glob('*.pth')) == [
+        'iter_3.pth'
+    ]
     for key, value in whole.items():
         assert torch.equal(value, resumed[key]), key

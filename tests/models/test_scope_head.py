@@ -124,3 +124,15 @@ def test_camera_count_independence_and_errors():
         make_head(bev_shape=(10, 12))
     with pytest.raises(ValueError, match='bev_channels and bev_shape'):
         make_head(bev_channels=None)
+
+
+def test_disp_init_sets_the_initial_disparity():
+    feats = make_feats(1, 2, 64, 64)
+    bev = torch.randn(1, 12, 8, 12)
+    default = make_head()(feats, bev)['disp']
+    head = make_head(disp_init=0.02)
+    head.init_weights()
+    for ref, disp in zip(default, head(feats, bev)['disp']):
+        assert 0.01 < disp.median() < 0.04 < 0.3 < ref.median() < 0.7
+    with pytest.raises(ValueError, match='disp_init'):
+        make_head(disp_init=1.0)

@@ -30,10 +30,13 @@ model = dict(
         relu_before_extra_convs=True),
     bev_encoder=_base_.bev_encoder,
     # in_channels, num_cams and the BEV size come from backbone, cam_names
-    # and bev_encoder. 200x200 BEV in 20x20 patches: 100 BEV tokens.
+    # and bev_encoder. 200x200 BEV in 10x10 patches: 400 BEV tokens per
+    # scale next to 6 x 150 image tokens (the paper gives no P; P = 20 would
+    # make the five 256 x C_k x P x P embeddings 105 M parameters, P = 10
+    # makes them 26 M).
     depth_head=dict(
         type='ScopeHead',
-        patch_size=20,
+        patch_size=10,
         grid=(10, 15),
         num_layers=8,
         head_dims=32),

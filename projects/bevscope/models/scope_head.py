@@ -19,6 +19,8 @@ from mmdet3d.utils import OptMultiConfig
 from mmengine.model import BaseModule
 from torch import Tensor, nn
 
+Grid = Tuple[int, int]  # (rows, columns)
+
 
 class FusionLayer(nn.Module):
     """Pre-norm transformer layer (Eq. 4) on a token sequence.
@@ -91,10 +93,9 @@ class ScaleFusion(nn.Module):
             token grid and project every cell with a 1x1 conv (Table 5).
     """
 
-    def __init__(self, in_channels: int, grid: Tuple[int, int], num_cams: int,
+    def __init__(self, in_channels: int, grid: Grid, num_cams: int,
                  num_layers: int, head_dims: int, mlp_ratio: float,
-                 bev_channels: Optional[int], bev_tokens: Optional[Tuple[int,
-                                                                         int]],
+                 bev_channels: Optional[int], bev_tokens: Optional[Grid],
                  patch_size: int, patch_embed: bool) -> None:
         super().__init__()
         self.grid = tuple(grid)
@@ -290,11 +291,9 @@ class ScopeHead(BaseModule):
             bev_tokens=bev_tokens,
             patch_size=patch_size,
             patch_embed=patch_embed)
-        self.fusions = nn.ModuleDict({
-            str(i):
-            ScaleFusion(self.in_channels[i], **fusion)
-            for i in self.fusion_levels
-        })
+        self.fusions = nn.ModuleDict()
+        for i in self.fusion_levels:
+            self.fusions[str(i)] = ScaleFusion(self.in_channels[i], **fusion)
         num_levels = len(in_channels)
         self.upconvs0 = nn.ModuleList()
         self.upconvs1 = nn.ModuleList()
