@@ -13,16 +13,13 @@ data_root = 'data/nuscenes-synthetic/'
 img_size = (96, 160)
 resize = dict(type='SurroundResizeCrop', size=img_size)
 train_pipeline = [
-    resize if t['type'] == resize['type'] else t
-    for t in _base_.train_pipeline
+    resize if t['type'] == resize['type'] else t for t in _base_.train_pipeline
 ]
 test_pipeline = [
-    resize if t['type'] == resize['type'] else t
-    for t in _base_.test_pipeline
+    resize if t['type'] == resize['type'] else t for t in _base_.test_pipeline
 ]
 train_dataloader = dict(
-    num_workers=2,
-    dataset=dict(data_root=data_root, pipeline=train_pipeline))
+    num_workers=2, dataset=dict(data_root=data_root, pipeline=train_pipeline))
 val_dataloader = dict(
     num_workers=2, dataset=dict(data_root=data_root, pipeline=test_pipeline))
 test_dataloader = val_dataloader
