@@ -7,8 +7,8 @@
 #   python tools/train.py configs/bevscope_bevformer_synthetic.py
 _base_ = ['./bevscope_bevformer.py']
 
-# Data: the synthetic world (configs/_base_/datasets/synthetic_surround.py
-# describes the same data for configs composed from bases).
+# Data: the synthetic world at a 96x160 input (the parent's pipelines with
+# the resize swapped).
 data_root = 'data/nuscenes-synthetic/'
 img_size = (96, 160)
 resize = dict(type='SurroundResizeCrop', size=img_size)
