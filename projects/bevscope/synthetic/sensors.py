@@ -10,6 +10,7 @@ forward, z up.
 from typing import Dict, List, Sequence, Tuple
 
 import numpy as np
+from nuscenes.utils.geometry_utils import transform_matrix
 from pyquaternion import Quaternion
 
 CAMERA_NAMES = ('CAM_FRONT', 'CAM_FRONT_RIGHT', 'CAM_FRONT_LEFT', 'CAM_BACK',
@@ -112,10 +113,7 @@ def scaled_intrinsic(name: str, scale: float) -> List[List[float]]:
 def pose_matrix(translation: Sequence[float],
                 rotation: Sequence[float]) -> np.ndarray:
     """(4, 4) float64 transform from a nuScenes translation and quaternion."""
-    mat = np.eye(4)
-    mat[:3, :3] = Quaternion(rotation).rotation_matrix
-    mat[:3, 3] = translation
-    return mat
+    return transform_matrix(translation, Quaternion(rotation))
 
 
 def yaw_quaternion(yaw: float) -> List[float]:
