@@ -12,8 +12,10 @@ from mmengine.registry import init_default_scope
 from projects.bevscope.utils import load_config
 
 CONFIG_ROOT = Path(__file__).resolve().parents[1] / 'configs'
+# configs/studies/ holds study files of tools/study.py, not model configs
 CONFIGS = sorted(
-    p for p in CONFIG_ROOT.rglob('*.py') if '_base_' not in p.parts)
+    p for p in CONFIG_ROOT.rglob('*.py')
+    if not {'_base_', 'studies'} & set(p.relative_to(CONFIG_ROOT).parts))
 
 
 def test_configs_exist():
@@ -49,3 +51,55 @@ def test_evaluators_build(cfg):
             metrics = [metrics]
         for metric in metrics:
             assert METRICS.build(metric) is not None
+
+
+# The encoder configs, each against the config it must equal but for the
+# encoder (the swap is a config change only, and every variant trains and
+# evaluates on the same data, frames, losses and schedule).
+ENCODER_CONFIGS = {
+    'bevscope_bevformer.py': 'bevscope_bevformer.py',
+    'bevscope_bevformer-tiny.py': 'bevscope_bevformer.py',
+    'bevscope_bevdet.py': 'bevscope_bevformer.py',
+    'bevscope_bevdet4d.py': 'bevscope_bevformer.py',
+    'bevscope_bevformer_synthetic.py': 'bevscope_camera-only_synthetic.py',
+    'bevscope_bevformer-tiny_synthetic.py':
+    'bevscope_camera-only_synthetic.py',
+    'bevscope_bevdet_synthetic.py': 'bevscope_camera-only_synthetic.py',
+    'bevscope_bevdet4d_synthetic.py': 'bevscope_camera-only_synthetic.py',
+}
+ENCODER_KEYS = ('img_neck', 'bev_encoder')
+
+
+def _without_encoder(cfg) -> dict:
+    """The config as a dict less the encoder parts, helper variables and
+    hooks (which do not change what is trained)."""
+    out = cfg.to_dict()
+    for key in ('bev_model', 'embed_dims', 'custom_hooks'):
+        out.pop(key, None)
+    for key in ENCODER_KEYS:
+        out['model'].pop(key, None)
+    out['model']['depth_head'].pop('patch_size', None)
+    return out
+
+
+@pytest.mark.parametrize('name', sorted(ENCODER_CONFIGS))
+def test_encoder_configs_differ_only_in_the_encoder(name):
+    cfg = load_config(str(CONFIG_ROOT / name))
+    reference = load_config(str(CONFIG_ROOT / ENCODER_CONFIGS[name]))
+    assert cfg.model.bev_encoder is not None
+    assert _without_encoder(cfg) == _without_encoder(reference)
+    for split in ('train', 'val'):
+        dataset = cfg[f'{split}_dataloader'].dataset
+        assert dataset.history_frame == 'prev_keyframe', split
+
+
+@pytest.mark.parametrize('suffix,key,value',
+                         [('camera-only', 'bev_encoder', None),
+                          ('no-temporal-bev', 'temporal_bev', False),
+                          ('zero-bev', 'zero_bev', True)])
+def test_ablations_see_the_same_frames(suffix, key, value):
+    parent = load_config(str(CONFIG_ROOT / 'bevscope_bevformer.py'))
+    cfg = load_config(str(CONFIG_ROOT / f'bevscope_bevformer_{suffix}.py'))
+    assert cfg.model.get(key) == value
+    for loader in ('train_dataloader', 'val_dataloader', 'test_dataloader'):
+        assert cfg[loader].to_dict() == parent[loader].to_dict(), loader

@@ -1,21 +1,38 @@
 """The command-line tools: help, and one clear line for bad input."""
+import argparse
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
+from urllib.error import URLError
 
 import pytest
 
-from projects.bevscope.utils import ConfigError, load_config
+from projects.bevscope.utils import (ConfigError, download_failure_message,
+                                     load_config, remote_checkpoints)
 
 ROOT = Path(__file__).resolve().parents[1]
+PAPER_CONFIG = ROOT / 'configs' / 'bevscope_bevformer.py'
+# setuptools >= 80 warns when mmengine imports pkg_resources; not ours
+NO_SETUPTOOLS_WARNING = 'ignore:pkg_resources is deprecated:UserWarning'
 
 
 def run_tool(*args):
-    return subprocess.run([sys.executable, *map(str, args)],
-                          cwd=ROOT,
-                          capture_output=True,
-                          text=True,
-                          timeout=300)
+    return subprocess.run(
+        [sys.executable, '-W', NO_SETUPTOOLS_WARNING, *map(str, args)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300)
+
+
+def load_tool(name: str):
+    """A tool's module, imported from tools/ (to call its main())."""
+    spec = importlib.util.spec_from_file_location(f'bevscope_tool_{name}',
+                                                  ROOT / 'tools' / name)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 @pytest.fixture
@@ -76,3 +93,109 @@ def test_unparsable_config(tmp_path):
     bad.write_text('model = dict(\n')
     with pytest.raises(ConfigError, match='cannot parse config'):
         load_config(str(bad))
+
+
+def test_train_without_prepared_data_prints_the_message_alone(tmp_path):
+    root = f'{tmp_path / "nuscenes"}/'
+    result = run_tool('tools/train.py', PAPER_CONFIG, '--work-dir',
+                      tmp_path / 'work', '--cfg-options',
+                      f'train_dataloader.dataset.data_root={root}',
+                      f'val_dataloader.dataset.data_root={root}')
+    assert result.returncode == 1
+    assert result.stderr == (
+        f'error: info file {root}bevscope_infos_train.pkl (train_dataloader) '
+        f'not found; create it with python tools/create_data.py nuscenes '
+        f'--root-path {root}\n')
+    assert result.stdout == ''
+    assert not (tmp_path / 'work').exists()
+
+
+def test_test_without_prepared_val_data_is_one_line(tmp_path):
+    ckpt = tmp_path / 'model.pth'
+    ckpt.write_bytes(b'')
+    missing = tmp_path / 'none_val.pkl'
+    with pytest.raises(SystemExit) as err:
+        load_tool('test.py').main([
+            str(PAPER_CONFIG),
+            str(ckpt), '--work-dir',
+            str(tmp_path / 'work'), '--cfg-options',
+            f'test_dataloader.dataset.ann_file={missing}'
+        ])
+    assert err.value.code == (
+        f'error: info file {missing} (test_dataloader) not found; create it '
+        f'with python tools/create_data.py nuscenes --root-path data/'
+        f'nuscenes/')
+
+
+@pytest.fixture
+def empty_hub(tmp_path, monkeypatch):
+    """An empty torch hub cache, and no way to reach the network."""
+    monkeypatch.setenv('TORCH_HOME', str(tmp_path / 'torch'))
+    for key in ('https_proxy', 'HTTPS_PROXY', 'http_proxy', 'HTTP_PROXY'):
+        monkeypatch.setenv(key, 'http://127.0.0.1:9')  # refuses connections
+    for key in ('no_proxy', 'NO_PROXY'):
+        monkeypatch.delenv(key, raising=False)
+    return tmp_path / 'torch' / 'hub' / 'checkpoints'
+
+
+def test_paper_weights_hint_names_files_cache_and_options(empty_hub):
+    cfg = load_config(str(PAPER_CONFIG))
+    message = download_failure_message(cfg, URLError('no network'))
+    options = 'model.backbone.init_cfg=None model.pose_net.pretrained=None'
+    assert message == (
+        'cannot download the pretrained weights torchvision://resnet34 '
+        '(resnet34-b627a593.pth), torchvision://resnet18 '
+        f'(resnet18-f37072fd.pth): no network; put the file(s) into '
+        f'{empty_hub}/ or start from random weights with --cfg-options '
+        f'{options}')
+    # the options it gives are accepted and leave nothing to download
+    overrides = dict(item.split('=') for item in options.split())
+    cfg = load_config(str(PAPER_CONFIG), {k: None for k in overrides})
+    assert remote_checkpoints(cfg) == []
+    # a cached file is not asked for; all cached: not a download problem
+    empty_hub.mkdir(parents=True)
+    (empty_hub / 'resnet34-b627a593.pth').write_bytes(b'')
+    cfg = load_config(str(PAPER_CONFIG))
+    message = download_failure_message(cfg, URLError('x'))
+    assert 'resnet34' not in message and 'resnet18-f37072fd.pth' in message
+    (empty_hub / 'resnet18-f37072fd.pth').write_bytes(b'')
+    assert download_failure_message(cfg, URLError('x')) == ''
+
+
+def test_train_without_network_says_which_weights(synthetic_infos, empty_hub,
+                                                  tmp_path):
+    """The real download path: the Runner builds, init_weights fetches."""
+    config = tmp_path / 'pretrained.py'
+    base = ROOT / 'configs' / 'bevscope_bevformer_synthetic.py'
+    data = dict(data_root=synthetic_infos['data_root'])
+    config.write_text(
+        f'_base_ = [{str(base)!r}]\n'
+        'model = dict(backbone=dict(init_cfg=dict(\n'
+        '    _delete_=True, type="Pretrained",\n'
+        '    checkpoint="torchvision://resnet18")))\n'
+        f'train_dataloader = dict(num_workers=0, persistent_workers=False,\n'
+        f'    dataset=dict(ann_file={synthetic_infos["train"]!r}, **{data}))\n'
+        f'val_dataloader = dict(num_workers=0, persistent_workers=False,\n'
+        f'    dataset=dict(ann_file={synthetic_infos["val"]!r}, **{data}))\n'
+        'test_dataloader = val_dataloader\n')
+    with pytest.raises(SystemExit) as err:
+        load_tool('train.py').main(
+            [str(config), '--work-dir',
+             str(tmp_path / 'work')])
+    message = err.value.code
+    assert message.startswith(
+        'error: cannot download the pretrained weights '
+        'torchvision://resnet18 (resnet18-f37072fd.pth): ')
+    assert message.endswith(
+        f'; put the file(s) into {empty_hub}/ or start from random weights '
+        f'with --cfg-options model.backbone.init_cfg=None')
+    assert '\n' not in message
+
+
+def test_amp_selects_the_wrapper_that_skips_empty_steps():
+    tool = load_tool('train.py')
+    args = tool.parse_args([str(PAPER_CONFIG), '--amp'])
+    assert isinstance(args, argparse.Namespace)
+    cfg = tool.build_config(args)
+    assert cfg.optim_wrapper.type == 'BEVScopeAmpOptimWrapper'
+    assert cfg.optim_wrapper.optimizer.type == 'Adam'

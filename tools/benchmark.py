@@ -1,25 +1,39 @@
-"""Cost of BEVScope and of its camera-only ablation, side by side.
+"""Cost of BEVScope's BEV encoders and of camera-only fusion, side by side.
 
-    python tools/benchmark.py [--config CFG] [--sizes 96x160 352x640]
-                              [--iters 3] [--device cpu|cuda] [--out F.json]
+    python tools/benchmark.py [--config CFG [--config CFG ...]]
+                              [--sizes 96x160 352x640] [--iters 3]
+                              [--device cpu|cuda] [--no-train] [--profile [N]]
+                              [--out F.json]
 
-For each input size and each variant (``bev``: the config's model;
-``camera-only``: the same model with ``bev_encoder=None, img_neck=None``)
-one fresh subprocess builds the model with random weights and a batch of one
-sample (every camera of the config, the nuScenes rig of
-``projects.bevscope.synthetic``, random smooth images), then reports
+For each input size, each config (default: the four synthetic encoder
+configs, BEVFormer, BEVFormer-tiny, BEVDet, BEVDet4D, and the joint depth +
+detection BEVFormer config) and ``camera-only``
+(the first config with ``bev_encoder=None, img_neck=None``; every encoder
+config equals it but for the encoder) one fresh subprocess builds the model
+with random weights and a batch of one sample (every camera of the config,
+the nuScenes rig of ``projects.bevscope.synthetic``, random smooth images),
+then reports
 
 * ``params``: parameter count (M);
 * ``infer``: median latency (s) of ``predict`` for one sample of N cameras,
-  with the frames the config evaluates on (frame t-1 feeds the temporal BEV);
+  with the frames the config evaluates on, the history frame's BEV computed
+  (a scene start, or ``history_cache=False``);
+* ``cached``: the same with the history cache hit (scene-ordered
+  evaluation: the previous keyframe's state reused), for encoders with a
+  history; ``infer / cached`` is what the cache saves;
 * ``train``: median time (s) of one optimizer step (loss, backward, Adam) on
-  the training frames;
+  the training frames and the history frame;
 * ``peak``: peak memory (MiB) of inference and of training. On CPU the
   growth of the process's peak resident set (``ru_maxrss``) over what it
   held after building model and batch; on CUDA ``max_memory_allocated``.
 
-The default sizes are the config's ``img_size`` and the paper's 352x640.
-The last lines give BEV / camera-only ratios.
+``--profile N`` adds, per run, the torch profiler's table of the N operators
+with the most self time in one inference and one training step.
+
+The default sizes are the first config's ``img_size`` and the paper's
+352x640. The last lines give each encoder's cost over camera-only fusion
+and each joint (``_det``) config's over its depth-only config; a joint
+model trains on random boxes, ``BOXES_PER_CLASS`` of each class.
 """
 import argparse
 import json
@@ -40,12 +54,25 @@ sys.path.insert(0, str(ROOT))
 
 VARIANTS = ('bev', 'camera-only')
 FRAME_KEYS = ('imgs', 'imgs_raw', 'cam2img', 'cam2ego', 'ego2global')
-DEFAULT_CONFIG = 'configs/bevscope_bevformer_synthetic.py'
+DEFAULT_CONFIGS = [
+    f'configs/bevscope_{name}_synthetic.py'
+    for name in ('bevformer', 'bevformer_det', 'bevformer-tiny', 'bevdet',
+                 'bevdet4d')
+]
+# boxes per class in a joint (detection) model's training batch
+BOXES_PER_CLASS = 3
+# sweeps (12 Hz) per keyframe (2 Hz): where a history frame lies in time
+SWEEPS_PER_KEYFRAME = 6
 
 
 def parse_args(argv=None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('--config', default=DEFAULT_CONFIG)
+    parser.add_argument(
+        '--config',
+        action='append',
+        dest='configs',
+        help='a config to measure (repeat for several; default: '
+        f'{", ".join(DEFAULT_CONFIGS)})')
     parser.add_argument(
         '--sizes',
         nargs='+',
@@ -66,9 +93,24 @@ def parse_args(argv=None) -> argparse.Namespace:
         default=None,
         help="torch threads on CPU (default: torch's)")
     parser.add_argument(
+        '--clock',
+        choices=('wall', 'cpu'),
+        default='wall',
+        help='wall time, or the process CPU time (on a CPU shared with '
+        'other jobs, with --threads 1: the compute, not the waiting)')
+    parser.add_argument(
         '--no-train',
         action='store_true',
         help='measure inference only (e.g. a large config on a small host)')
+    parser.add_argument(
+        '--profile',
+        type=int,
+        nargs='?',
+        const=5,
+        default=0,
+        metavar='N',
+        help='also profile one inference and one training step and print '
+        'the N operators with the most self time (default 5)')
     parser.add_argument('--out', help='also write the results as JSON')
     parser.add_argument(
         '--worker',
@@ -86,6 +128,20 @@ def parse_size(text: str) -> tuple:
     if h % 32 or w % 32:
         raise SystemExit(f'error: size {text} must be divisible by 32')
     return h, w
+
+
+def history_ids(loader_cfg) -> list:
+    """Frame ids of a dataloader's samples, the history frame last."""
+    ids = list(loader_cfg.dataset.frame_ids)
+    history = loader_cfg.dataset.get('history_frame')
+    return ids + ([history] if history else [])
+
+
+def frame_time(frame_id) -> float:
+    """Time of a frame in sweeps (the history frame: one keyframe back)."""
+    if isinstance(frame_id, str):
+        return -SWEEPS_PER_KEYFRAME if frame_id == 'prev_keyframe' else -1
+    return float(frame_id)
 
 
 def load_cfg(path: str, variant: str):
@@ -130,7 +186,8 @@ def rig_batch(cam_names: Sequence[str], frame_ids: Sequence[int], h: int,
         k[1, 2] -= (NATIVE_HEIGHT * w / NATIVE_WIDTH - h) / 2  # centre crop
         cam2img[i, :3, :3] = k
     ego2global = np.tile(np.eye(4, dtype=np.float32), (t, 1, 1))
-    ego2global[:, 0, 3] = 5.0 * np.asarray(frame_ids, dtype=np.float32)
+    ego2global[:, 0, 3] = 5.0 * np.array([frame_time(f) for f in frame_ids],
+                                         dtype=np.float32)
     lidar2ego = mat(LIDAR)
     lidar2img = cam2img @ np.linalg.inv(cam2ego) @ np.linalg.inv(
         ego2global[0]) @ ego2global[0] @ lidar2ego
@@ -157,17 +214,43 @@ def rig_batch(cam_names: Sequence[str], frame_ids: Sequence[int], h: int,
     }
 
 
-def samples(cam_names: Sequence[str], frame_ids: Sequence[int], h: int,
-            w: int) -> list:
-    from mmdet3d.structures import Det3DDataSample
-    return [
-        Det3DDataSample(
-            metainfo=dict(
-                cam_names=list(cam_names),
-                frame_ids=list(frame_ids),
-                img_shape=(h, w),
-                token='benchmark'))
-    ]
+def samples(cam_names: Sequence[str],
+            frame_ids: Sequence[int],
+            h: int,
+            w: int,
+            frame_idx: int = 0,
+            num_classes: int = 0,
+            device: str = 'cpu') -> list:
+    """One data sample, keyframe ``frame_idx`` of one scene.
+
+    With ``num_classes`` (a detection head), ``gt_instances_3d`` holds
+    ``BOXES_PER_CLASS`` car-sized LiDAR boxes with velocity per class,
+    within 40 m.
+    """
+    from mmdet3d.structures import Det3DDataSample, LiDARInstance3DBoxes
+    from mmengine.structures import InstanceData
+    sample = Det3DDataSample(
+        metainfo=dict(
+            cam_names=list(cam_names),
+            frame_ids=list(frame_ids),
+            img_shape=(h, w),
+            token=f'benchmark-{frame_idx}',
+            scene_token='benchmark',
+            frame_idx=frame_idx))
+    if num_classes:
+        k = BOXES_PER_CLASS * num_classes
+        gen = torch.Generator().manual_seed(frame_idx)
+        boxes = torch.cat([
+            80 * torch.rand(k, 2, generator=gen) - 40,
+            torch.zeros(k, 1),
+            torch.tensor([[4.0, 2.0, 1.5]]).expand(k, 3),
+            6.3 * torch.rand(k, 1, generator=gen),
+            torch.zeros(k, 2)
+        ], 1)
+        sample.gt_instances_3d = InstanceData(
+            bboxes_3d=LiDARInstance3DBoxes(boxes.to(device), box_dim=9),
+            labels_3d=torch.arange(k, device=device) % num_classes)
+    return [sample]
 
 
 def max_rss_mib() -> float:
@@ -175,19 +258,41 @@ def max_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def timed(fn, iters: int, device: str) -> float:
-    """Median wall time of ``fn`` over ``iters`` runs after one warm-up."""
+def timed(fn, iters: int, device: str, clock: str = 'wall') -> float:
+    """Median time of ``fn`` over ``iters`` runs after one warm-up.
+
+    ``clock='cpu'`` measures the process's CPU time (all its threads)
+    instead of the wall time.
+    """
+    now = time.process_time if clock == 'cpu' else time.perf_counter
     fn()
     times = []
     for _ in range(iters):
         if device == 'cuda':
             torch.cuda.synchronize()
-        start = time.perf_counter()
+        start = now()
         fn()
         if device == 'cuda':
             torch.cuda.synchronize()
-        times.append(time.perf_counter() - start)
+        times.append(now() - start)
     return statistics.median(times)
+
+
+def top_operators(fn, device: str, rows: int) -> str:
+    """Profiler table of one call of ``fn`` (after the timed runs).
+
+    The ``rows`` operators with the most self time (CUDA time on CUDA).
+    """
+    from torch.profiler import ProfilerActivity, profile
+    activities = [ProfilerActivity.CPU]
+    if device == 'cuda':
+        activities.append(ProfilerActivity.CUDA)
+    with profile(activities=activities) as prof:
+        fn()
+        if device == 'cuda':
+            torch.cuda.synchronize()
+    key = f'self_{"cuda" if device == "cuda" else "cpu"}_time_total'
+    return prof.key_averages().table(sort_by=key, row_limit=rows)
 
 
 def worker(args: argparse.Namespace) -> Dict[str, float]:
@@ -199,13 +304,13 @@ def worker(args: argparse.Namespace) -> Dict[str, float]:
     size, variant = args.worker
     h, w = parse_size(size)
     device = args.device
-    cfg = load_cfg(args.config, variant)
+    cfg = load_cfg(args.configs[0], variant)
     init_default_scope(cfg.get('default_scope', 'mmdet3d'))
     torch.manual_seed(0)
     model = MODELS.build(cfg.model).to(device)
     cams = list(cfg.model.cam_names)
-    train_ids = list(cfg.train_dataloader.dataset.frame_ids)
-    test_ids = list(cfg.val_dataloader.dataset.frame_ids)
+    train_ids = history_ids(cfg.train_dataloader)
+    test_ids = history_ids(cfg.val_dataloader)
     train_in = rig_batch(cams, train_ids, h, w, device)
     frames = [train_ids.index(f) for f in test_ids]
     test_in = {
@@ -213,9 +318,14 @@ def worker(args: argparse.Namespace) -> Dict[str, float]:
         for k, v in train_in.items()
     }
     optim = torch.optim.Adam(model.parameters(), lr=1e-4)
+    det_head = getattr(model, 'det_head', None)
+    num_classes = 0 if det_head is None else sum(det_head.num_classes)
 
     def train_step():
-        losses = model.loss(train_in, samples(cams, train_ids, h, w))
+        losses = model.loss(
+            train_in,
+            samples(
+                cams, train_ids, h, w, num_classes=num_classes, device=device))
         optim.zero_grad()
         sum(losses.values()).backward()
         optim.step()
@@ -224,81 +334,147 @@ def worker(args: argparse.Namespace) -> Dict[str, float]:
     def infer():
         model.predict(test_in, samples(cams, test_ids, h, w))
 
+    step = iter(range(10**6))
+
+    @torch.no_grad()
+    def infer_in_scene_order():
+        # keyframe k after k - 1: the history cache hits after the first
+        model.predict(test_in, samples(cams, test_ids, h, w, next(step)))
+
     result = dict(
         params=sum(p.numel() for p in model.parameters()) / 1e6,
-        cameras=len(cams))
+        cameras=len(cams),
+        clock=args.clock,
+        detection=det_head is not None)
     if device == 'cuda':
         torch.cuda.reset_peak_memory_stats()
         base = torch.cuda.memory_allocated()
     else:
         base = max_rss_mib()
     model.eval()
-    result['infer'] = timed(infer, args.iters, device)
+    result['infer'] = timed(infer, args.iters, device, args.clock)
+    encoder = model.bev_encoder
+    if (encoder is not None and encoder.uses_history and model.temporal_bev
+            and model.history_cache and test_ids[-1] == 'prev_keyframe'):
+        result['cached'] = timed(infer_in_scene_order, args.iters, device,
+                                 args.clock)
     if device == 'cuda':
         result['peak_infer'] = (torch.cuda.max_memory_allocated() -
                                 base) / 2**20
         torch.cuda.reset_peak_memory_stats()
     else:
         result['peak_infer'] = max_rss_mib() - base
+    if args.profile:
+        result['profile'] = dict(
+            infer=top_operators(infer, device, args.profile))
     if args.no_train:
         return result
     model.train()
-    result['train'] = timed(train_step, args.iters, device)
+    result['train'] = timed(train_step, args.iters, device, args.clock)
     if device == 'cuda':
         result['peak_train'] = (torch.cuda.max_memory_allocated() -
                                 base) / 2**20
     else:
         result['peak_train'] = max_rss_mib() - base
+    if args.profile:
+        result['profile']['train'] = top_operators(train_step, device,
+                                                   args.profile)
     return result
 
 
-def run_worker(args: argparse.Namespace, size: str,
+def run_worker(args: argparse.Namespace, config: str, size: str,
                variant: str) -> Dict[str, float]:
     cmd = [
-        sys.executable, __file__, '--config', args.config, '--iters',
+        sys.executable, __file__, '--config', config, '--iters',
         str(args.iters), '--device', args.device, '--worker', size, variant
     ]
     if args.threads:
         cmd += ['--threads', str(args.threads)]
+    cmd += ['--clock', args.clock]
     if args.no_train:
         cmd.append('--no-train')
+    if args.profile:
+        cmd += ['--profile', str(args.profile)]
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith('{')]
     if proc.returncode or not lines:
-        raise SystemExit(f'error: benchmark of {size} {variant} failed:\n'
-                         f'{proc.stderr[-3000:]}')
+        raise SystemExit(f'error: benchmark of {config} {size} {variant} '
+                         f'failed:\n{proc.stderr[-3000:]}')
     return json.loads(lines[-1])
 
 
+def config_name(path: str) -> str:
+    """``configs/bevscope_bevdet_synthetic.py`` -> ``bevdet_synthetic``."""
+    name = Path(path).stem
+    return name[len('bevscope_'):] if name.startswith('bevscope_') else name
+
+
 def report(results: List[dict], device: str) -> str:
-    """The results as a table and the BEV / camera-only ratios."""
+    """The results as a table and each encoder's cost over camera-only."""
     keys = [
-        k for k in ('params', 'train', 'infer', 'peak_train', 'peak_infer')
-        if k in results[0]
+        k for k in ('params', 'train', 'infer', 'cached', 'peak_train',
+                    'peak_infer') if any(k in r for r in results)
     ]
     titles = dict(
         params='params M',
         train='train s',
         infer='infer s',
+        cached='cached s',
         peak_train='peak train MiB',
         peak_infer='peak infer MiB')
+
+    def cell(r, k, fmt='15.3f'):
+        return f'{r[k]:{fmt}}' if k in r else f'{"-":>15}'
+
+    width = max(len(r['name']) for r in results)
     rows = [
-        f'device: {device}, one sample = {results[0]["cameras"]} cameras',
-        f'{"size":>9} {"variant":>12} ' + ' '.join(f'{titles[k]:>15}'
-                                                   for k in keys)
+        f'device: {device}, {results[0].get("clock", "wall")} time, one '
+        f'sample = {results[0]["cameras"]} cameras',
+        f'{"size":>9} {"variant":>{width}} ' + ' '.join(f'{titles[k]:>15}'
+                                                        for k in keys)
     ]
     for r in results:
-        rows.append(f'{r["size"]:>9} {r["variant"]:>12} ' +
-                    ' '.join(f'{r[k]:15.3f}' for k in keys))
-    rows.append('BEV / camera-only ratios:')
-    for size in dict.fromkeys(r['size'] for r in results):
-        bev, cam = (
-            next(r for r in results if r['size'] == size and r['variant'] == v)
-            for v in VARIANTS)
-        rows.append(f'{size:>9} ' +
-                    '  '.join(f'{k} x{bev[k] / max(cam[k], 1e-9):.2f}'
-                              for k in keys))
+        rows.append(f'{r["size"]:>9} {r["name"]:>{width}} ' +
+                    ' '.join(cell(r, k) for k in keys))
+    rows.append('over camera-only fusion (cached: with the history cache):')
+    for r in results:
+        cam = next(c for c in results
+                   if c['size'] == r['size'] and c['variant'] == 'camera-only')
+        if r is cam:
+            continue
+        # the cached inference against camera-only's (it has no history)
+        base = {k: cam.get('infer' if k == 'cached' else k) for k in keys}
+        ratios = [
+            f'{k} x{r[k] / max(base[k], 1e-9):.2f}' for k in keys
+            if k in r and k != 'params'
+        ]
+        if 'cached' in r:
+            ratios.append(f'cache saves x{r["infer"] / r["cached"]:.2f}')
+        rows.append(f'{r["size"]:>9} {r["name"]:>{width}} ' +
+                    '  '.join(ratios))
+    joint = [(r, depth_only(r, results)) for r in results
+             if r.get('detection')]
+    if any(d for _, d in joint):
+        rows.append('joint depth + detection over the same model without '
+                    'its det_head:')
+    for r, d in joint:
+        if d is not None:
+            ratios = [
+                f'{k} x{r[k] / max(d[k], 1e-9):.2f}' for k in keys
+                if k in r and k in d
+            ]
+            rows.append(f'{r["size"]:>9} {r["name"]:>{width}} ' +
+                        '  '.join(ratios) + f'  (over {d["name"]})')
     return '\n'.join(rows)
+
+
+def depth_only(joint: dict, results: List[dict]):
+    """The result of a joint config's depth-only config (``_det`` left out
+    of its name, e.g. ``bevformer_det_synthetic`` -> ``bevformer_synthetic``)
+    at the same size, or None."""
+    name = joint['name'].replace('_det', '', 1)
+    same = [r for r in results if r['size'] == joint['size']]
+    return next((r for r in same if r['name'] == name), None)
 
 
 def main(argv=None) -> None:
@@ -308,23 +484,32 @@ def main(argv=None) -> None:
     if args.worker:
         print(json.dumps(worker(args)))
         return
-    if not (ROOT / args.config).is_file() and not Path(args.config).is_file():
-        raise SystemExit(f'error: config not found: {args.config}')
+    configs = args.configs or DEFAULT_CONFIGS
+    for config in configs:
+        if not (ROOT / config).is_file() and not Path(config).is_file():
+            raise SystemExit(f'error: config not found: {config}')
     sizes = args.sizes
     if sizes is None:
-        cfg = load_cfg(args.config, 'bev')
+        cfg = load_cfg(configs[0], 'bev')
         img_size = cfg.get('img_size')
         sizes = ([f'{img_size[0]}x{img_size[1]}']
                  if img_size else []) + ['352x640']
+    runs = [(configs[0], 'camera-only')] + [(c, 'bev') for c in configs]
     results = []
     for size in dict.fromkeys(sizes):
         parse_size(size)
-        for variant in VARIANTS:
-            res = run_worker(args, size, variant)
-            res.update(size=size, variant=variant)
+        for config, variant in runs:
+            res = run_worker(args, config, size, variant)
+            name = 'camera-only' if variant == 'camera-only' else \
+                config_name(config)
+            res.update(size=size, variant=variant, config=config, name=name)
             results.append(res)
-            print(f'{size} {variant}: {res}', file=sys.stderr, flush=True)
+            print(f'{size} {name}: {res}', file=sys.stderr, flush=True)
     print(report(results, args.device))
+    for r in results:
+        for what, table in r.pop('profile', {}).items():
+            print(f'\n{r["size"]} {r["name"]} {what}, top operators by self '
+                  f'time:\n{table}')
     if args.out:
         Path(args.out).write_text(json.dumps(results, indent=2))
 

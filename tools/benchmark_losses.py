@@ -1,20 +1,25 @@
 """Time and peak memory of the full photometric loss on CPU.
 
-    python tools/benchmark_losses.py --sizes 64x112 352x640
+    python tools/benchmark_losses.py --sizes 96x160 352x640
 
-One setting = one input size x one loss (plain / adaptive) x one SSIM
-(``one-pass``: BEVScope's SSIM, the five local means from one pooling over
-stacked channels; ``five-pass``: the same SSIM with a separate pooling per
-mean, everything else shared, the reference it replaces). Inputs: one
-sample of N cameras (batch B*N), S temporal sources warped at 4 scales
-(each at input resolution, requiring grad), validity masks, the S unwarped
-sources for automasking and as ``sources_raw``.
+One setting = one input size x one loss (plain / adaptive) x one SSIM:
+``bevscope`` (the shipped :class:`SSIM`: separable centred window
+statistics, each input's own computed on its own shape so a target's once
+for all its sources, hand-written backward), ``one-pass`` (the textbook
+``E[x^2] - E[x]^2`` form, the five local means from one ``avg_pool2d`` over
+the channel-stacked ``[x, y, x^2, y^2, xy]``, autograd; what shipped
+before) and ``five-pass`` (the same with one pooling per mean), everything
+else shared. Inputs: one sample of N cameras (batch B*N), S temporal
+sources warped at 4 scales (each at input resolution, requiring grad),
+validity masks, the S unwarped sources for automasking (and, for the
+adaptive loss, its ``S``).
 
 Reported per setting:
 * ``fwd`` / ``fwd+bwd``: wall time (ms), best and median of ``--repeats``
-  runs after one warm-up run, the two SSIM variants alternating in one
+  runs after one warm-up run, the SSIM variants taking turns in one
   process (on a shared machine the best is the intrinsic cost, the median
-  what one gets), and the median per-round ratio of the two;
+  what one gets), and each variant's median per-round ratio over
+  ``bevscope``;
 * ``peak``: growth of the process's peak resident set (``ru_maxrss``) over
   one forward+backward, in a fresh process per variant, i.e. the memory
   the loss needs on top of its inputs (autograd's saved tensors,
@@ -23,6 +28,9 @@ Reported per setting:
   that freed tensors go back to the OS and the resident set follows the
   live tensors; with glibc's adaptive threshold the figure depends on the
   allocation history.
+* ``err``: largest |SSIM - float64 reference| of each variant in float32
+  on random and on bright, nearly flat images (where ``E[x^2] - E[x]^2``
+  cancels).
 """
 import argparse
 import json
@@ -46,8 +54,34 @@ if ROOT not in sys.path:
 from projects.bevscope.models import losses  # noqa: E402
 
 
-class FivePassSSIM(losses.SSIM):
-    """The same SSIM with a separate pooling per local mean."""
+class OnePassSSIM(losses.SSIM):
+    """Raw-moment SSIM, the five means from one pooling (autograd)."""
+
+    def local_means(self, x: Tensor, y: Tensor) -> Tuple[Tensor, ...]:
+        """mu_x, mu_y, E[x^2], E[y^2], E[xy], each (M, C, H, W)."""
+        x = F.pad(x, (1, 1, 1, 1), mode='reflect')
+        y = F.pad(y, (1, 1, 1, 1), mode='reflect')
+        stacked = torch.cat([x, y, x * x, y * y, x * y], dim=1)
+        mu_x, mu_y, e_xx, e_yy, e_xy = F.avg_pool2d(
+            stacked, 3, stride=1).chunk(
+                5, dim=1)
+        return mu_x.clone(), mu_y.clone(), e_xx, e_yy, e_xy
+
+    def forward(self, x: Tensor, y: Tensor) -> Tensor:
+        """SSIM map of the broadcast shape of x and y."""
+        x, y = torch.broadcast_tensors(x, y)
+        c, h, w = x.shape[-3:]
+        mu_x, mu_y, e_xx, e_yy, e_xy = self.local_means(
+            x.reshape(-1, c, h, w), y.reshape(-1, c, h, w))
+        mu_xy = mu_x * mu_y
+        mu_sq = mu_x * mu_x + mu_y * mu_y
+        num = (2 * mu_xy + self.c1) * (2 * (e_xy - mu_xy) + self.c2)
+        den = (mu_sq + self.c1) * (e_xx + e_yy - mu_sq + self.c2)
+        return (num / den).reshape(x.shape)
+
+
+class FivePassSSIM(OnePassSSIM):
+    """The same raw-moment SSIM with a separate pooling per local mean."""
 
     def local_means(self, x: Tensor, y: Tensor) -> Tuple[Tensor, ...]:
         """mu_x, mu_y, E[x^2], E[y^2], E[xy] from five poolings."""
@@ -63,7 +97,7 @@ def parse_args() -> argparse.Namespace:
     parser.add_argument(
         '--sizes',
         nargs='+',
-        default=['64x112', '352x640'],
+        default=['96x160', '352x640'],
         help='HxW input sizes')
     parser.add_argument('--cameras', type=int, default=6)
     parser.add_argument('--sources', type=int, default=2)
@@ -98,15 +132,14 @@ def make_inputs(args: argparse.Namespace, h: int, w: int) -> Dict[str, object]:
         for _ in range(args.scales)
     ]
     valid = [torch.rand(b, s, 1, h, w, generator=g) > 0.1 for _ in warped]
-    return dict(
-        target=target,
-        warped=warped,
-        valid=valid,
-        identity=raw,
-        sources_raw=raw)
+    return dict(target=target, warped=warped, valid=valid, identity=raw)
 
 
-SSIMS = {'one-pass': losses.SSIM, 'five-pass': FivePassSSIM}
+SSIMS = {
+    'bevscope': losses.SSIM,
+    'one-pass': OnePassSSIM,
+    'five-pass': FivePassSSIM
+}
 
 
 def build(loss_name: str, ssim_name: str) -> losses.PhotometricLoss:
@@ -122,17 +155,15 @@ def worker(args: argparse.Namespace) -> None:
     """Measure one setting and print it as one JSON line.
 
     ``what`` is an SSIM variant (peak memory of one forward+backward of that
-    variant, alone in this process) or ``time`` (both variants timed
+    variant, alone in this process) or ``time`` (all variants timed
     alternately in this process, so that a shared machine's load hits
-    both alike).
+    them alike).
     """
     size, loss_name, what = args.worker
     h, w = (int(x) for x in size.lower().split('x'))
     if args.threads:
         torch.set_num_threads(args.threads)
     inputs = make_inputs(args, h, w)
-    if loss_name != 'adaptive':
-        inputs.pop('sources_raw')
 
     def run(loss: losses.PhotometricLoss, backward: bool) -> float:
         start = time.perf_counter()
@@ -157,26 +188,42 @@ def worker(args: argparse.Namespace) -> None:
         for bwd in ('fwd', 'fwd+bwd'):
             for name, loss in variants.items():
                 runs[name, bwd].append(run(loss, bwd == 'fwd+bwd'))
-    ratio = statistics.median(
-        five / one
-        for one, five in zip(runs['one-pass', 'fwd+bwd'], runs['five-pass',
-                                                               'fwd+bwd']))
+    ours = runs['bevscope', 'fwd+bwd']
+    ratios = {
+        name: statistics.median(t / o
+                                for t, o in zip(runs[name, 'fwd+bwd'], ours))
+        for name in variants
+    }
     print(
         json.dumps(
             dict(
                 threads=torch.get_num_threads(),
-                ratio=ratio,
+                ratios=ratios,
                 **{
                     f'{name} {bwd}': [min(t), statistics.median(t)]
                     for (name, bwd), t in runs.items()
                 })))
 
 
-def ssim_agree() -> float:
-    """Largest difference between the one- and five-pass SSIM."""
+def ssim_errors() -> Dict[str, float]:
+    """Largest |SSIM - float64 reference| of each variant in float32.
+
+    On random sources near random targets and on bright, nearly flat ones
+    (variances ~1e-4 at means ~0.9, where raw moments cancel).
+    """
     g = torch.Generator().manual_seed(0)
-    x, y = torch.rand(2, 2, 3, 17, 23, generator=g).unbind(0)
-    return (losses.SSIM()(x, y) - FivePassSSIM()(x, y)).abs().max().item()
+    target = torch.rand(2, 1, 3, 31, 37, generator=g)
+    flat = 0.9 + 0.02 * torch.rand(target.shape, generator=g)
+    pairs = [(target + 0.3 * torch.rand(2, 3, 3, 31, 37, generator=g) - 0.15,
+              target),
+             (flat + 0.01 * torch.rand(2, 3, 3, 31, 37, generator=g), flat)]
+    errors = dict.fromkeys(SSIMS, 0.0)
+    for x, y in pairs:
+        truth = FivePassSSIM()(x.double(), y.double())
+        for name, cls in SSIMS.items():
+            err = (cls()(x, y).double() - truth).abs().max().item()
+            errors[name] = max(errors[name], err)
+    return errors
 
 
 def main() -> None:
@@ -185,12 +232,14 @@ def main() -> None:
     if args.worker:
         worker(args)
         return
-    print(f'one-pass vs five-pass SSIM: max |diff| = {ssim_agree():.1e}')
+    errors = ssim_errors()
     print(f'{args.cameras} cameras, {args.sources} sources, {args.scales} '
           f'scales; ms: best / median of {args.repeats}; peak = ru_maxrss '
-          f'growth over one forward+backward, fresh process per number')
+          f'growth over one forward+backward, fresh process per number; '
+          f'err = max |SSIM - float64 reference| in float32')
     print(f'{"size":>9} {"loss":>9} {"ssim":>10} {"thr":>3} '
-          f'{"fwd ms":>15} {"fwd+bwd ms":>15} {"peak MiB":>9}')
+          f'{"fwd ms":>15} {"fwd+bwd ms":>15} {"peak MiB":>9} '
+          f'{"x time":>6} {"err":>8}')
     env = dict(os.environ, MALLOC_MMAP_THRESHOLD_='65536')
     passthrough = [
         f'--{k}={getattr(args, k)}'
@@ -218,10 +267,11 @@ def main() -> None:
                 print(
                     f'{size:>9} {loss_name:>9} {name:>10} '
                     f'{times["threads"]:>3} {fwd:>15} {fwd_bwd:>15} '
-                    f'{peak:>9.0f}',
+                    f'{peak:>9.0f} {times["ratios"][name]:>6.2f} '
+                    f'{errors[name]:>8.1e}',
                     flush=True)
-            print(f'{"":>9} {loss_name:>9} five-pass / one-pass fwd+bwd time,'
-                  f' median over rounds: {times["ratio"]:.2f}')
+    print('x time: fwd+bwd time over bevscope\'s, median of the per-round '
+          'ratios')
 
 
 if __name__ == '__main__':

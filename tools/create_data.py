@@ -5,6 +5,11 @@
 
 The same command converts the synthetic world, which is written in the
 nuScenes format (``--root-path data/synthetic --version v1.0-mini``).
+
+Everything is checked before anything is written, and the outputs appear
+all at once at the end; bad input (a missing or truncated table, LiDAR file
+or image) stops it with one line on stderr naming the file or token, and
+exit status 1.
 """
 import argparse
 import sys
@@ -14,6 +19,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from projects.bevscope.datasets.converters import \
     create_surround_infos  # noqa: E402
+from projects.bevscope.utils import DataError  # noqa: E402
 
 
 def parse_args() -> argparse.Namespace:
@@ -57,16 +63,19 @@ def main() -> None:
     """Entry point."""
     args = parse_args()
     filter_roles = ('train', 'val', 'test') if args.filter_val else ('train', )
-    create_surround_infos(
-        root_path=args.root_path,
-        out_dir=args.out_dir,
-        version=args.version,
-        workers=args.workers,
-        adjacent=args.adjacent,
-        info_prefix=args.info_prefix,
-        min_ego_motion=args.min_ego_motion,
-        filter_roles=filter_roles,
-        overwrite_depth=args.overwrite_depth)
+    try:
+        create_surround_infos(
+            root_path=args.root_path,
+            out_dir=args.out_dir,
+            version=args.version,
+            workers=args.workers,
+            adjacent=args.adjacent,
+            info_prefix=args.info_prefix,
+            min_ego_motion=args.min_ego_motion,
+            filter_roles=filter_roles,
+            overwrite_depth=args.overwrite_depth)
+    except DataError as err:
+        sys.exit(f'error: {err}')
 
 
 if __name__ == '__main__':

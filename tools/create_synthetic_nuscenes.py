@@ -3,6 +3,7 @@
     python tools/create_synthetic_nuscenes.py --out data/nuscenes-synthetic
     python tools/create_synthetic_nuscenes.py --out /tmp/tiny --scenes 2 \\
         --seconds 3 --scale 0.1 --workers 2
+    python tools/create_synthetic_nuscenes.py --out /tmp/clean --clean
 
 The output loads with ``NuScenes(version='v1.0-mini', dataroot=OUT)`` and
 holds dense true depth and instance masks beside the nuScenes files (see
@@ -61,6 +62,32 @@ def parse_args(
         default=defaults.seed,
         help='random seed (same seed, same dataset)')
     parser.add_argument(
+        '--clean',
+        action='store_true',
+        help='the clean world: no shadows, identical cameras without '
+        'vignetting or noise (the camera options below are ignored)')
+    parser.add_argument(
+        '--no-shadows', action='store_true', help='no cast shadows')
+    parser.add_argument(
+        '--exposure-range',
+        type=float,
+        nargs=2,
+        metavar=('LOW', 'HIGH'),
+        default=defaults.exposure_range,
+        help='per-camera base exposure gain range, 0 < LOW <= HIGH <= 4')
+    for name, what in (('exposure_drift',
+                        'amplitude of the per-frame log-gain drift'),
+                       ('white_balance',
+                        'largest |log| red / blue gain per camera'),
+                       ('vignetting', 'light lost at the image corners'),
+                       ('read_noise', 'std of the read noise, full scale'),
+                       ('shot_noise', 'std of the shot noise at full scale')):
+        parser.add_argument(
+            '--' + name.replace('_', '-'),
+            type=float,
+            default=getattr(defaults, name),
+            help=f'{what} (default {getattr(defaults, name)})')
+    parser.add_argument(
         '--workers', type=_positive(int), default=1, help='render processes')
     parser.add_argument(
         '--overwrite',
@@ -72,13 +99,21 @@ def parse_args(
 def main(argv: Optional[List[str]] = None) -> None:
     """Generate the dataset the command line asks for."""
     parser, args = parse_args(argv)
-    cfg = SyntheticConfig(
-        scenes=args.scenes,
-        seconds=args.seconds,
-        scale=args.scale,
-        seed=args.seed)
     start = time.time()
     try:
+        cfg = SyntheticConfig(
+            scenes=args.scenes,
+            seconds=args.seconds,
+            scale=args.scale,
+            seed=args.seed,
+            clean=args.clean,
+            shadows=not args.no_shadows,
+            exposure_range=tuple(args.exposure_range),
+            exposure_drift=args.exposure_drift,
+            white_balance=args.white_balance,
+            vignetting=args.vignetting,
+            read_noise=args.read_noise,
+            shot_noise=args.shot_noise)
         out = generate(
             args.out, cfg, workers=args.workers, overwrite=args.overwrite)
     except (ValueError, FileExistsError) as err:

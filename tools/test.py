@@ -7,8 +7,6 @@ import argparse
 import os.path as osp
 import sys
 
-from mmengine.runner import Runner
-
 ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
 if ROOT not in sys.path:  # so that custom_imports finds projects.bevscope
     sys.path.insert(0, ROOT)
@@ -40,8 +38,7 @@ def main(argv=None):
         cfg = build_config(args)
     except bevscope_utils.ConfigError as err:
         sys.exit(f'error: {err}')
-    runner = Runner.from_cfg(cfg)
-    runner.test()
+    bevscope_utils.run_runner(cfg, ('test_dataloader', ), 'test')
 
 
 if __name__ == '__main__':

@@ -10,8 +10,6 @@ import argparse
 import os.path as osp
 import sys
 
-from mmengine.runner import Runner
-
 ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
 if ROOT not in sys.path:  # so that custom_imports finds projects.bevscope
     sys.path.insert(0, ROOT)
@@ -45,8 +43,11 @@ def build_config(args):
     error = bevscope_utils.ConfigError
     cfg = bevscope_utils.runner_config(args)
     if args.amp:
-        if cfg.optim_wrapper.get('type', 'OptimWrapper') != 'AmpOptimWrapper':
-            cfg.optim_wrapper.type = 'AmpOptimWrapper'
+        # mmengine's AmpOptimWrapper, which asserts on a step without
+        # gradients (a skipped non-finite loss), made to skip it
+        amp = 'BEVScopeAmpOptimWrapper'
+        if cfg.optim_wrapper.get('type', 'OptimWrapper') != amp:
+            cfg.optim_wrapper.type = amp
             cfg.optim_wrapper.setdefault('loss_scale', 'dynamic')
     if args.auto_scale_lr:
         if 'auto_scale_lr' not in cfg:
@@ -70,8 +71,8 @@ def main(argv=None):
         cfg = build_config(args)
     except bevscope_utils.ConfigError as err:
         sys.exit(f'error: {err}')
-    runner = Runner.from_cfg(cfg)
-    runner.train()
+    bevscope_utils.run_runner(cfg, ('train_dataloader', 'val_dataloader'),
+                              'train')
 
 
 if __name__ == '__main__':

@@ -13,5 +13,12 @@ default_hooks = dict(
     param_scheduler=dict(type='ParamSchedulerHook'),
     checkpoint=dict(type='CheckpointHook', interval=1, max_keep_ckpts=3),
     sampler_seed=dict(type='DistSamplerSeedHook'))
+# Counts the samples a dataset with on_bad_image='skip' left out and reports
+# them at the end of each epoch (does nothing otherwise; docs/data.md).
+custom_hooks = [dict(type='BEVScopeBadImageHook')]
+# Loss terms in significant digits: the smoothness, pose- and depth-
+# consistency terms (weights 1e-3, 1e-4) are ~1e-7..1e-4 and would read
+# 0.0000 with mmengine's four decimals.
+log_processor = dict(type='LossDigitsLogProcessor', num_digits=4)
 
 randomness = dict(seed=0)

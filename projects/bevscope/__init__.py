@@ -4,14 +4,18 @@ Importing this package registers every BEVScope module into mmdet3d's
 registries; a config loads it with ``custom_imports``.
 """
 from .datasets import SurroundDepthDataset
-from .datasets.transforms import (LoadSparseDepth, LoadSurroundFrames,
-                                  PackSurroundInputs, SurroundColorJitter,
-                                  SurroundResizeCrop)
+from .datasets.transforms import (LoadSparseDepth, LoadSurroundDenseDepth,
+                                  LoadSurroundFrames, PackSurroundInputs,
+                                  SurroundColorJitter, SurroundResizeCrop)
+from .engine import (BEVScopeAmpOptimWrapper, BEVScopeBadImageHook,
+                     LossDigitsLogProcessor, SurroundDepthVisHook)
 from .evaluation import SurroundDepthMetric
 from .models import (BEVScope, ScopeHead, SurroundDepthDataPreprocessor,
                      SurroundPoseNet)
-from .models.bev_encoders import (BEVFormerEncoder, BEVFormerLayer,
-                                  SpatialCrossAttention, TemporalSelfAttention)
+from .models.bev_encoders import (BaseBEVEncoder, BEVDet4DEncoder,
+                                  BEVDetEncoder, BEVFormerEncoder,
+                                  BEVFormerLayer, SpatialCrossAttention,
+                                  TemporalSelfAttention)
 from .models.losses import (AdaptivePhotometricLoss, DepthConsistencyLoss,
                             PhotometricLoss, PoseConsistencyLoss,
                             SmoothnessLoss)
@@ -21,6 +25,7 @@ __all__ = [
     'SurroundDepthDataset',
     'LoadSurroundFrames',
     'LoadSparseDepth',
+    'LoadSurroundDenseDepth',
     'SurroundResizeCrop',
     'SurroundColorJitter',
     'PackSurroundInputs',
@@ -29,8 +34,11 @@ __all__ = [
     'ScopeHead',
     'SurroundPoseNet',
     'SurroundDepthDataPreprocessor',
+    'BaseBEVEncoder',
     'BEVFormerEncoder',
     'BEVFormerLayer',
+    'BEVDetEncoder',
+    'BEVDet4DEncoder',
     'SpatialCrossAttention',
     'TemporalSelfAttention',
     'PhotometricLoss',
@@ -39,5 +47,12 @@ __all__ = [
     'PoseConsistencyLoss',
     'DepthConsistencyLoss',
     # metrics (METRICS)
-    'SurroundDepthMetric'
+    'SurroundDepthMetric',
+    # hooks (HOOKS)
+    'SurroundDepthVisHook',
+    'BEVScopeBadImageHook',
+    # optimizer wrappers (OPTIM_WRAPPERS)
+    'BEVScopeAmpOptimWrapper',
+    # log processors (LOG_PROCESSORS)
+    'LossDigitsLogProcessor'
 ]

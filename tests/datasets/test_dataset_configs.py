@@ -42,7 +42,8 @@ def test_synthetic_config_loads_generated_data(synthetic_infos):
             ann_file=synthetic_infos[role])
         dataset = DATASETS.build(dataset_cfg)
         out = dataset[0]
-        num_frames = len(dataset_cfg.frame_ids)
+        num_frames = len(dataset_cfg.frame_ids) + bool(
+            dataset_cfg.get('history_frame'))
         assert out['inputs']['imgs'].shape == (len(dataset_cfg.cam_names),
                                                num_frames, 3, *cfg.img_size)
         if split == 'val':

@@ -8,6 +8,7 @@ import pytest
 import torch
 from mmdet3d.registry import DATASETS, MODELS
 from mmdet3d.structures import LiDARInstance3DBoxes
+from mmengine.dataset import pseudo_collate
 from mmengine.registry import init_default_scope
 from mmengine.runner import Runner
 from nuscenes.utils.data_classes import LidarPointCloud
@@ -145,8 +146,22 @@ def test_train_batches_through_preprocessor(synthetic_infos):
     assert inputs['imgs_raw'].max() > 0.2  # not all black
     mean = torch.tensor([123.675, 116.28, 103.53]).view(3, 1, 1) / 255
     std = torch.tensor([58.395, 57.12, 57.375]).view(3, 1, 1) / 255
-    torch.testing.assert_close(inputs['imgs'],
-                               (inputs['imgs_raw'] - mean) / std)
+
+    # The networks see the jittered images; imgs_raw is the un-jittered
+    # copy the losses compare: the same as with the jitter off.
+
+    def first_sample(**jitter):
+        steps = pipeline(False)
+        for step in steps:
+            if step['type'] == 'SurroundColorJitter':
+                step.update(jitter)
+        ds = build(synthetic_infos, 'train', pipeline=steps)
+        return preprocessor(pseudo_collate([ds[0]]), training=True)['inputs']
+
+    off, on = first_sample(enabled=False), first_sample(prob=1.0)
+    torch.testing.assert_close(off['imgs'], (off['imgs_raw'] - mean) / std)
+    torch.testing.assert_close(on['imgs_raw'], off['imgs_raw'])
+    assert (on['imgs'] - off['imgs']).abs().amax(dim=(2, 3, 4, 5)).min() > 0.01
     for key in ('cam2img', 'cam2ego', 'ego2global'):
         assert inputs[key].shape == (2, num_cams, 3, 4, 4)
         assert inputs[key].dtype == torch.float32
@@ -168,7 +183,7 @@ def test_preprocessor_rejects_mixed_shapes():
             torch.zeros(2, 1, 3, 8, 9, dtype=torch.uint8)
         ]),
         data_samples=[])
-    with pytest.raises(ValueError, match='image shape'):
+    with pytest.raises(ValueError, match='differ in imgs shape'):
         preprocessor(data)
 
 

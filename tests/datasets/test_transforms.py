@@ -143,6 +143,52 @@ def test_colour_jitter_disabled_and_identity_factors():
     np.testing.assert_array_equal(out['imgs'][1][0], base)
 
 
+def test_colour_jitter_keeps_the_raw_frames_only_when_on():
+    """The losses get the un-jittered frames; no copy when jitter is off."""
+    np.random.seed(4)
+    results = jitter_results(3, 2)
+    before = [[f.copy() for f in frames] for frames in results['imgs']]
+    out = SurroundColorJitter(prob=1.0)(results)
+    for i in range(3):
+        for j in range(2):
+            np.testing.assert_array_equal(out['imgs_raw'][i][j], before[i][j])
+            assert not np.array_equal(out['imgs'][i][j], before[i][j])
+    # a camera left alone shares its arrays with imgs_raw (no copy)
+    np.random.seed(5)
+    out = SurroundColorJitter(prob=0.5)(jitter_results(8, 2))
+    same = [out['imgs'][i][0] is out['imgs_raw'][i][0] for i in range(8)]
+    assert any(same) and not all(same)
+    for transform in (SurroundColorJitter(prob=0.0),
+                      SurroundColorJitter(prob=1.0, enabled=False)):
+        assert 'imgs_raw' not in transform(jitter_results(2, 2))
+
+
+def test_colour_jitter_rejects_bad_arguments():
+    with pytest.raises(ValueError, match='prob'):
+        SurroundColorJitter(prob=1.5)
+    with pytest.raises(ValueError, match='hue'):
+        SurroundColorJitter(hue=-0.1)
+    results = SurroundColorJitter(prob=1.0)(jitter_results(1, 1))
+    with pytest.raises(ValueError, match='second colour jitter'):
+        SurroundColorJitter(prob=1.0)(results)
+
+
+def test_pack_raw_frames_beside_the_jittered_ones():
+    results = ramp_results(2, 3, 10, 16)
+    results['imgs'] = [[img.astype(np.uint8) for img in frames]
+                       for frames in results['imgs']]
+    np.random.seed(0)
+    results = SurroundColorJitter(prob=1.0)(results)
+    packed = PackSurroundInputs()(results)['inputs']
+    assert packed['imgs_raw'].shape == packed['imgs'].shape
+    assert packed['imgs_raw'][1, 2, 0, 3, 7] == 7  # the ramp, un-jittered
+    assert not torch.equal(packed['imgs_raw'], packed['imgs'])
+    results['imgs_raw'] = [[img[:5] for img in frames]
+                           for frames in results['imgs_raw']]
+    with pytest.raises(ValueError, match='after the geometric'):
+        PackSurroundInputs()(results)
+
+
 def test_pack_shapes_and_metainfo():
     num_cams, num_frames = 2, 3
     results = ramp_results(num_cams, num_frames, 10, 16)
@@ -160,6 +206,7 @@ def test_pack_shapes_and_metainfo():
     assert imgs.dtype == torch.uint8
     # channel 0 is u, channel 1 is v
     assert imgs[1, 2, 0, 3, 7] == 7 and imgs[1, 2, 1, 3, 7] == 3
+    assert 'imgs_raw' not in packed['inputs']  # no jitter, no copy
     sample = packed['data_samples']
     assert sample.metainfo['token'] == 'tok'
     assert sample.metainfo['cam2img'].shape == (num_cams, num_frames, 4, 4)

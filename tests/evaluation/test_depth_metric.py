@@ -112,6 +112,23 @@ def test_clamp_after_scaling():
     res = evaluate([make_sample(pred, [points(uv, 40.0)])])
     # scale-aware 100 m is clamped to 80 m
     assert res['depth/scale_aware/abs_rel'] == pytest.approx(1.0)
+    # median scaling takes 100 m to 40 m: no error
+    assert res['depth/abs_rel'] == pytest.approx(0, abs=1e-6)
+    # Half the pixels predict 100 m, half 50 m, GT 40 m. Scaled by
+    # 40 / 75 first, they become 53.3 and 26.7 m (in range): Abs Rel 1/3.
+    # Clamping first (80, 50 -> ratio 40 / 65) would give 0.23.
+    half = np.where(np.arange(len(uv)) % 2 == 0, 100.0, 50.0)
+    pred = np.ones((1, H, W), dtype=np.float32)
+    pred[0, uv[:, 1], uv[:, 0]] = half
+    res = evaluate([make_sample(pred, [points(uv, 40.0)])])
+    assert res['depth/abs_rel'] == pytest.approx(1 / 3, abs=1e-4)
+    # A scaled value above the range is clamped to it: GT 40 / 60 m,
+    # prediction 10 / 240 m: ratio 50 / 125 = 0.4, scaled 4 and 96 -> 80 m;
+    # Abs Rel (36 / 40 + 20 / 60) / 2 (unclamped it would be 0.75).
+    depth = np.where(np.arange(len(uv)) % 2 == 0, 40.0, 60.0)
+    pred[0, uv[:, 1], uv[:, 0]] = np.where(depth == 40.0, 10.0, 240.0)
+    res = evaluate([make_sample(pred, [points(uv, depth)])])
+    assert res['depth/abs_rel'] == pytest.approx((0.9 + 1 / 3) / 2, abs=1e-4)
 
 
 def test_img_aug_matrix_half_resolution_ramp():
@@ -293,3 +310,75 @@ def test_prediction_on_gpu_matches_cpu():
     assert gpu.keys() == cpu.keys()
     for key, value in cpu.items():
         assert gpu[key] == pytest.approx(value, rel=1e-5)
+
+
+def dense_sample(pred: np.ndarray, dense: np.ndarray,
+                 **kwargs) -> Det3DDataSample:
+    """A data sample with dense GT (and an empty LiDAR GT)."""
+    sample = make_sample(pred, [np.zeros((0, 3))] * len(pred), **kwargs)
+    sample.gt_dense_depth = dense.astype(np.float32)
+    return sample
+
+
+def test_dense_gt_scores_every_pixel_in_range():
+    rng = np.random.default_rng(1)
+    gt = rng.uniform(2, 35, (2, H, W)).astype(np.float32)
+    gt[0, 0, :4] = 0.0  # sky: no GT
+    gt[1, 1, :2] = 90.0  # beyond eval_max_depth
+    pred = gt * np.array([2.0, 1.0])[:, None, None]
+    pred[0, 0, :4] = 5.0  # whatever the prediction in the sky
+    pred[1, 1, :2] = 1.0
+    res = evaluate([dense_sample(pred, gt)], gt='dense')
+    assert res['depth/dense/abs_rel'] == pytest.approx(0, abs=1e-6)
+    assert res['depth/scale_aware/dense/CAM_FRONT/abs_rel'] == pytest.approx(
+        1.0, abs=1e-6)
+    assert res['depth/scale_aware/dense/CAM_BACK/abs_rel'] == pytest.approx(
+        0, abs=1e-6)
+    assert not any(key.startswith('depth/abs_rel') for key in res)
+    # One wrong pixel of known error: abs_rel = its share
+    pred = gt.copy()
+    pred[1, 3, 3] = 2 * gt[1, 3, 3]
+    res = evaluate([dense_sample(pred, gt)], gt='dense')
+    in_range = np.sum((gt[1] > 0.1) & (gt[1] < 80))
+    assert res['depth/scale_aware/dense/CAM_BACK/abs_rel'] == pytest.approx(
+        1 / in_range, rel=1e-5)
+
+
+def test_dense_and_lidar_side_by_side():
+    uv = grid_points()
+    gt = np.full((1, H, W), 10.0, dtype=np.float32)
+    pred = np.full((1, H, W), 10.0, dtype=np.float32)
+    # The LiDAR GT says 8 m at its points, the dense GT 10 m everywhere.
+    sample = make_sample(pred, [points(uv, 8.0)])
+    sample.gt_dense_depth = gt
+    res = evaluate([sample], gt=('lidar', 'dense'))
+    assert res['depth/scale_aware/abs_rel'] == pytest.approx(0.25)
+    assert res['depth/scale_aware/dense/abs_rel'] == pytest.approx(0)
+    with pytest.raises(ValueError, match='gt must be one or more'):
+        SurroundDepthMetric(gt='radar')
+    with pytest.raises(ValueError, match='gt must be one or more'):
+        SurroundDepthMetric(gt=('dense', 'dense'))
+
+
+def test_dense_moving_objects_through_the_aug_matrix():
+    # Input = original at half size; the box is in original pixels.
+    aug = np.array([[[0.5, 0, -0.25], [0, 0.5, -0.25], [0, 0, 1]]], np.float32)
+    gt = np.full((1, H, W), 10.0, dtype=np.float32)
+    pred = gt.copy()
+    pred[0, :2, :3] = 20.0  # input pixels (0..2, 0..1)
+    # original pixels of those: u = 2 u' + 0.5 in [0.5, 4.5], v in [0.5, 2.5]
+    boxes = [[[0.0, 0.0, 5.0, 3.0, 12.0]]]
+    res = evaluate([dense_sample(pred, gt, aug=aug, boxes=boxes)], gt='dense')
+    assert res['depth/scale_aware/dense/moving_objects/abs_rel'] == \
+        pytest.approx(1.0)
+    assert res['depth/scale_aware/dense/abs_rel'] == pytest.approx(6 / 48)
+
+
+def test_dense_gt_of_the_wrong_size_is_named():
+    pred = np.full((1, H, W), 10.0, dtype=np.float32)
+    sample = dense_sample(pred, np.ones((1, H + 1, W)), token='tok_d')
+    with pytest.raises(ValueError, match='tok_d.*gt_dense_depth'):
+        SurroundDepthMetric(gt='dense').process(None, [sample])
+    sample = make_sample(pred, [points(grid_points(), 5.0)], token='tok_e')
+    with pytest.raises(KeyError, match='tok_e.*gt_dense_depth'):
+        SurroundDepthMetric(gt='dense').process(None, [sample])

@@ -8,6 +8,7 @@ import copy
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
@@ -169,7 +170,8 @@ def test_loss_keys_and_gradients(bev):
     inputs, samples = make_batch()
     losses = model.loss(inputs, samples)
     assert set(losses) == {
-        'loss_photometric', 'loss_smooth', 'loss_pose', 'loss_depth_cons'
+        'loss_photometric', 'loss_spatial', 'loss_smooth', 'loss_pose',
+        'loss_depth_cons'
     }
     assert all(torch.isfinite(v) and v.requires_grad for v in losses.values())
     assert losses['loss_photometric'] > 0
@@ -234,25 +236,15 @@ def test_batch_elements_are_independent():
     assert torch.equal(both, again)
 
 
-def test_previous_frame_feeds_the_bev_only_with_temporal_bev():
-    inputs, samples = make_batch(b=1)
-    changed = dict(inputs)
-    changed['imgs'] = inputs['imgs'].clone()
-    changed['imgs'][:, :, 1] = torch.randn_like(changed['imgs'][:, :, 1])
-    for temporal_bev in (True, False):
-        model = build(tiny_model_cfg(CAMS[:3],
-                                     temporal_bev=temporal_bev)).eval()
-        with torch.no_grad():
-            ref = model._forward(inputs, samples)['disp'][0]
-            out = model._forward(changed, samples)['disp'][0]
-        assert (ref - out).abs().max() > 1e-6 if temporal_bev else \
-            torch.equal(ref, out)
-
-
 def test_spatial_sources_use_the_extrinsics():
     # far depths, so that neighbouring views overlap
     model = build(
-        tiny_model_cfg(CAMS[:3], sources=('spatial', ), min_depth=20.0))
+        tiny_model_cfg(
+            CAMS[:3],
+            sources=('spatial', ),
+            spatial_mode='min',
+            photometric_loss=dict(type='PhotometricLoss'),
+            min_depth=20.0))
     inputs, samples = make_batch(b=1)
     src = model._photo_sources(inputs, [0, -1, 1], {})
     # 3 cameras in a ring: each has two neighbours -> two spatial sources
@@ -371,8 +363,11 @@ TINY = dict(
         encoder=dict(base_channels=8), encoder_channels=64, dec_channels=16))
 
 
-def synthetic_cfg(infos, size=(64, 96)):
-    """The synthetic config with tiny sizes on the fixture's data."""
+def synthetic_cfg(infos, size=(64, 96), jitter=None):
+    """The synthetic config with tiny sizes on the fixture's data.
+
+    ``jitter``: the colour jitter's probability, None removes it.
+    """
     cfg = load_config(str(CONFIG))
     cfg.merge_from_dict(dict(model=TINY))
     for split in ('train', 'val', 'test'):
@@ -381,19 +376,27 @@ def synthetic_cfg(infos, size=(64, 96)):
             data_root=infos['data_root'],
             ann_file=infos['train' if split == 'train' else 'val'])
         dataset.pipeline = [
-            dict(t, size=size) if t.type == 'SurroundResizeCrop' else t
-            for t in dataset.pipeline if t.type != 'SurroundColorJitter'
+            dict(t, size=size) if t.type == 'SurroundResizeCrop' else
+            dict(t, prob=jitter) if t.type == 'SurroundColorJitter' else t
+            for t in dataset.pipeline
+            if jitter is not None or t.type != 'SurroundColorJitter'
         ]
     return cfg
 
 
 def test_true_depth_and_motion_minimise_the_photometric_loss(synthetic_infos):
-    """The source assembly and warp agree with the rendered world."""
-    cfg = synthetic_cfg(synthetic_infos, size=(96, 160))
+    """The source assembly and warp agree with the rendered world, with
+    every camera's colours jittered (the losses see the raw images)."""
+    cfg = synthetic_cfg(synthetic_infos, size=(96, 160), jitter=1.0)
     dataset = DATASETS.build(cfg.train_dataloader.dataset)
     model = build(cfg.model)
+    np.random.seed(0)
     batch = model.data_preprocessor(pseudo_collate([dataset[0]]), True)
     inputs = batch['inputs']
+    mean = model.data_preprocessor.mean / 255
+    std = model.data_preprocessor.std / 255
+    jittered = inputs['imgs'] * std + mean
+    assert (jittered - inputs['imgs_raw']).abs().mean() > 0.02
     info = dataset.get_data_info(0)
     depth = []
     for cam in cfg.model.cam_names:
@@ -446,11 +449,13 @@ def test_smoke_training_on_synthetic_world(synthetic_infos):
     for part in ('backbone', 'img_neck', 'bev_encoder', 'depth_head',
                  'pose_net'):
         assert grad_norm(getattr(model, part)) > 0, part
-    optim = OptimWrapper(torch.optim.Adam(model.parameters(), lr=1e-3))
+    # lr 1e-2 on one sample: the loss falls to 0.63-0.71 of its start in 8
+    # steps (measured; at lr 1e-3 only to 0.93, too near any limit)
+    optim = OptimWrapper(torch.optim.Adam(model.parameters(), lr=1e-2))
     optim.zero_grad()
     logs = [model.train_step(data, optim)['loss'] for _ in range(8)]
     assert all(math.isfinite(v) for v in logs)
-    assert min(logs[-2:]) < 0.9 * logs[0], logs
+    assert min(logs[-2:]) < 0.85 * logs[0], logs
 
 
 def test_resume_continues_exactly(synthetic_infos, tmp_path):

@@ -1,4 +1,5 @@
 """Properties of the pure tensor geometry."""
+import json
 import math
 import os.path as osp
 
@@ -11,6 +12,7 @@ from pyquaternion import Quaternion
 
 from projects.bevscope.models import geometry as geo
 from projects.bevscope.synthetic import load_dense_depth, load_instance_mask
+from projects.bevscope.synthetic.camera import vignette
 
 
 def intrinsics(b, h, w, focal=0.8, dtype=torch.float32):
@@ -232,9 +234,22 @@ def test_warp_reproduces_synthetic_frame(synthetic_root):
             mats.append(mat)
         return torch.from_numpy(mats[0] @ mats[1]).float()
 
+    # The recorded per-frame gains and vignetting divided out: the warp
+    # compares radiance, as the photometric loss would after exposure
+    # compensation (sensor noise and JPEG remain).
+    with open(osp.join(synthetic_root, 'camera_effects.json')) as f:
+        effects = json.load(f)
+
     def image(sd):
         rgb = cv2.imread(osp.join(synthetic_root, sd['filename']))[..., ::-1]
-        return torch.from_numpy(rgb.copy()).permute(2, 0, 1)[None] / 255.0
+        rgb = rgb.astype(np.float32) / 255.0
+        cs = nusc.get('calibrated_sensor', sd['calibrated_sensor_token'])
+        falloff = vignette(*rgb.shape[:2], np.array(cs['camera_intrinsic']),
+                           effects['vignetting'])
+        rgb = rgb / (
+            falloff[..., None] *
+            np.array(effects['gains'][sd['filename']], dtype=np.float32))
+        return torch.from_numpy(rgb).permute(2, 0, 1)[None]
 
     # Side cameras: the ego's forward motion moves their images most.
     for cam in ('CAM_FRONT_LEFT', 'CAM_BACK_LEFT'):

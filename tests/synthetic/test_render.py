@@ -1,4 +1,5 @@
 """Geometry of the rendered data: boxes, LiDAR, depth and photometry agree."""
+import json
 import os.path as osp
 
 import cv2
@@ -12,12 +13,22 @@ from pyquaternion import Quaternion
 from projects.bevscope.synthetic import (CAMERA_NAMES, load_dense_depth,
                                          load_instance_mask,
                                          load_instance_table)
+from projects.bevscope.synthetic.camera import vignette
+from projects.bevscope.synthetic.render import (AMBIENT, SUN, render_camera,
+                                                sun_visibility)
+from projects.bevscope.synthetic.world import MAT_BUILDING, Primitives
 
 
 @pytest.fixture(scope='module')
 def nusc(synthetic_root):
     return NuScenes(
         version='v1.0-mini', dataroot=synthetic_root, verbose=False)
+
+
+@pytest.fixture(scope='module')
+def effects(synthetic_root):
+    with open(osp.join(synthetic_root, 'camera_effects.json')) as f:
+        return json.load(f)
 
 
 def _pose(rec):
@@ -39,10 +50,18 @@ def _intrinsic(nusc, sd):
     return np.array(cs['camera_intrinsic'])
 
 
-def _image(nusc, sd):
+def _image(nusc, sd, effects=None):
+    """BGR float image; with ``effects`` the recorded camera gains and
+    vignetting divided out (the radiance, up to noise and JPEG)."""
     img = cv2.imread(osp.join(nusc.dataroot, sd['filename']))
     assert img is not None, sd['filename']
-    return img.astype(np.float32)
+    img = img.astype(np.float32)
+    if effects is not None:
+        h, w = img.shape[:2]
+        falloff = vignette(h, w, _intrinsic(nusc, sd), effects['vignetting'])
+        gains = np.array(effects['gains'][sd['filename']])[::-1]
+        img = img / (falloff[..., None] * gains).astype(np.float32)
+    return img
 
 
 def _bilinear(img, u, v):
@@ -64,8 +83,10 @@ def test_boxes_of_visible_objects_project_onto_them(nusc, synthetic_root):
         for cam in CAMERA_NAMES:
             sd = nusc.get('sample_data', sample['data'][cam])
             mask = load_instance_mask(synthetic_root, sd['filename'])
+            # Every annotation of the sample (the devkit's ANY filter drops
+            # a bus beside the camera whose corners are all off-image).
             _, boxes, k = nusc.get_sample_data(
-                sd['token'], box_vis_level=BoxVisibility.ANY)
+                sd['token'], box_vis_level=BoxVisibility.NONE)
             by_inst = {
                 nusc.get('sample_annotation', b.token)['instance_token']: b
                 for b in boxes
@@ -167,8 +188,10 @@ def test_lidar_agrees_with_dense_depth(nusc, synthetic_root):
     assert np.mean(wrong > 5e-3) > 5 * np.mean(errors > 5e-3)
 
 
-def _warp(nusc, root, tgt, src, depth_factor):
+def _warp(nusc, root, tgt, src, depth_factor, effects=None):
     """Warp ``src`` into ``tgt`` with the true poses and (scaled) depth.
+
+    With ``effects`` both images have their camera model divided out.
 
     Returns:
         dict: for the target pixels with depth that the true depth warps
@@ -177,9 +200,10 @@ def _warp(nusc, root, tgt, src, depth_factor):
         ``depth_factor`` (M,) (NaN where that warp leaves the image),
         ``instance`` (M,) and ``consistent`` (M,) bool: the source's true
         depth agrees with the warped depth (the same smooth surface: no
-        occlusion, no depth edge, no motion).
+        occlusion, no depth edge, no motion), ``target`` and ``source``
+        (M, 3) the target pixel and the warped source colour.
     """
-    img_t, img_s = _image(nusc, tgt), _image(nusc, src)
+    img_t, img_s = _image(nusc, tgt, effects), _image(nusc, src, effects)
     depth = load_dense_depth(root, tgt['filename'])
     depth_s = load_dense_depth(root, src['filename'])
     inst = load_instance_mask(root, tgt['filename'])
@@ -199,16 +223,19 @@ def _warp(nusc, root, tgt, src, depth_factor):
         err = np.abs(_bilinear(img_s, us, vs) - img_t[v, u]).mean(1)
         out.append((np.where(inside, err, np.nan), inside, us, vs, pts[2]))
     (err, inside, us, vs, z), (err_scaled, *_) = out
+    warped = _bilinear(img_s, us, vs)
     # Bilinear depth is exact on a smooth surface, off at edges.
     consistent = np.abs(_bilinear(depth_s, us, vs) - z) < 0.02 * z
     return dict(
         err=err[inside],
         err_scaled=err_scaled[inside],
         instance=inst[v, u][inside],
-        consistent=consistent[inside])
+        consistent=consistent[inside],
+        target=img_t[v, u][inside],
+        source=warped[inside])
 
 
-def _warps(nusc, root, source):
+def _warps(nusc, root, source, effects):
     """Warps of every keyframe image from its ``source`` frame, joined."""
     parts = []
     for sample in nusc.sample:
@@ -221,32 +248,128 @@ def _warps(nusc, root, source):
                 src = nusc.get('sample_data', prev['data'][cam])
             else:
                 continue
-            parts.append(_warp(nusc, root, tgt, src, 1.5))
+            parts.append(_warp(nusc, root, tgt, src, 1.5, effects))
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
 def test_true_depth_and_motion_reproduce_the_previous_frame(
-        nusc, synthetic_root):
+        nusc, synthetic_root, effects):
     table = load_instance_table(synthetic_root)
-    sweep = _warps(nusc, synthetic_root, 'sweep')
+    # The recorded camera model divided out: what is left between frames
+    # is sensor noise, JPEG and interpolation at edges.
+    sweep = _warps(nusc, synthetic_root, 'sweep', effects)
     moving = np.isin(sweep['instance'],
                      [i for i, v in table.items() if v['moving']])
     static = (sweep['instance'] == 0)
     good = static & sweep['consistent']
     assert good.sum() > 10000 and moving.sum() > 100
+    # Two independent noise draws differ by about this much (mean absolute
+    # difference of a channel at mid grey, in 8-bit levels).
+    sigma = 255 * np.sqrt(effects['shot_noise']**2 * 0.5 +
+                          effects['read_noise']**2)
+    noise = 2 * sigma / np.sqrt(np.pi)
     # Frame t-1 (12 Hz) warped with the true depth and ego motion
-    # reproduces frame t on the static scene, up to interpolation at edges
-    # and JPEG; the static scene is geometrically consistent except at
-    # occlusions, while the moving objects are not ...
-    assert sweep['err'][good].mean() < 4.0
-    assert np.median(sweep['err'][good]) < 2.0
+    # reproduces frame t on the static scene up to that noise; the static
+    # scene is geometrically consistent except at occlusions, while the
+    # moving objects are not ...
+    assert sweep['err'][good].mean() < 4.0 + noise
+    assert np.median(sweep['err'][good]) < 2.0 + noise
     assert sweep['consistent'][static].mean() > 0.9
     assert sweep['consistent'][moving].mean() < 0.6
     # ... and their photometric error under the static warp is large.
     assert sweep['err'][moving].mean() > 4 * sweep['err'][good].mean()
     # Over the keyframe interval (0.5 s), a depth 1.5x too large is far
-    # worse than the true depth on the same static pixels.
-    key = _warps(nusc, synthetic_root, 'keyframe')
+    # worse than the true depth on the same static pixels, beyond the noise
+    # floor (the shadows of moving objects also cross static pixels).
+    key = _warps(nusc, synthetic_root, 'keyframe', effects)
     good = (key['instance'] == 0) & key['consistent'] & np.isfinite(
         key['err_scaled'])
-    assert key['err_scaled'][good].mean() > 3 * key['err'][good].mean()
+    assert key['err_scaled'][good].mean() - noise > 3 * (
+        key['err'][good].mean() - noise)
+
+
+NEIGHBOURS = [('CAM_FRONT', 'CAM_FRONT_LEFT'),
+              ('CAM_FRONT', 'CAM_FRONT_RIGHT'),
+              ('CAM_BACK_LEFT', 'CAM_FRONT_LEFT'),
+              ('CAM_BACK_RIGHT', 'CAM_FRONT_RIGHT'),
+              ('CAM_BACK', 'CAM_BACK_LEFT'), ('CAM_BACK', 'CAM_BACK_RIGHT')]
+
+
+def test_neighbouring_cameras_differ_by_their_recorded_gains(
+        nusc, synthetic_root, effects):
+    """The same static surface seen by two cameras: the colours differ as
+    recorded and agree once the recorded camera model is divided out."""
+    spread = []
+    for tgt_cam, src_cam in NEIGHBOURS:
+        raw, fixed = [], []
+        for sample in nusc.sample:
+            tgt = nusc.get('sample_data', sample['data'][tgt_cam])
+            src = nusc.get('sample_data', sample['data'][src_cam])
+            for fx, acc in ((None, raw), (effects, fixed)):
+                w = _warp(nusc, synthetic_root, tgt, src, 1.0, fx)
+                keep = (w['instance'] == 0) & w['consistent']
+                acc.append((w['source'][keep].sum(0), w['target'][keep].sum(0),
+                            keep.sum()))
+        assert sum(n for *_, n in raw) > 200, (tgt_cam, src_cam)
+        ratio_raw = sum(a for a, _, _ in raw) / sum(b for _, b, _ in raw)
+        ratio_fixed = sum(a for a, _, _ in fixed) / sum(b for _, b, _ in fixed)
+        # Divided out (gains and vignetting), the two cameras agree.
+        np.testing.assert_allclose(ratio_fixed, 1.0, rtol=0.03)
+        spread.append(np.abs(np.log(ratio_raw)).max())
+    # As recorded, they do not (a nuScenes-like rig, not 1/255 apart).
+    assert max(spread) > 0.1, spread
+
+
+def test_cast_shadows_darken_exactly_the_shadowed_ground():
+    """A box on the road seen from above: the ground points whose ray to
+    the sun meets the box (found by brute force) get ambient light only."""
+    half = np.array([1.5, 1.0, 2.0])
+    empty = np.zeros((0, 2))
+    prims = Primitives(
+        box_centre=np.array([[0.0, 30.0, 2.0]]),
+        box_half=half[None],
+        box_yaw=np.array([0.4]),
+        box_material=np.array([MAT_BUILDING]),
+        box_seed=np.array([7]),
+        box_instance=np.zeros(1, int),
+        cyl_centre=empty,
+        cyl_z=empty,
+        cyl_radius=np.zeros(0),
+        cyl_yaw=np.zeros(0),
+        cyl_material=np.zeros(0, int),
+        cyl_seed=np.zeros(0, int),
+        cyl_instance=np.zeros(0, int),
+        ground_seed=3)
+    # Looking straight down from 15 m (camera x east, y south, z down).
+    pose = np.eye(4)
+    pose[:3, :3] = np.diag([1.0, -1.0, -1.0])
+    pose[:3, 3] = [0.0, 30.0, 15.0]
+    k = np.array([[120.0, 0, 79.5], [0, 120.0, 59.5], [0, 0, 1]])
+    lit = render_camera(prims, pose, k, 120, 160, shadows=True)
+    flat = render_camera(prims, pose, k, 120, 160, shadows=False)
+    # Ground pixels around the box (the shadow is at most 4.6 m long).
+    v, u = np.nonzero(np.abs(lit['depth'] - 15.0) < 1e-6)
+    near = np.hypot(u - 79.5, v - 59.5) / 120.0 * 15.0 < 7.0
+    v, u = v[near], u[near]
+    point = np.stack([(u - 79.5) / 120.0 * 15.0, 30.0 -
+                      (v - 59.5) / 120.0 * 15.0,
+                      np.zeros(len(u))], 1)
+    # Brute force: march along the sun ray through the box's height.
+    steps = np.linspace(0.0, 2 * half[2] / SUN[2], 400)
+    c, s = np.cos(0.4), np.sin(0.4)
+    ray = point[:, None] + steps[None, :, None] * SUN
+    rel = ray - prims.box_centre[0]
+    lx = c * rel[..., 0] + s * rel[..., 1]
+    ly = -s * rel[..., 0] + c * rel[..., 1]
+    in_box = (np.abs(lx) <= half[0]) & (np.abs(ly) <= half[1]) & (
+        np.abs(rel[..., 2]) <= half[2])
+    shadowed = in_box.any(1)
+    assert 200 < shadowed.sum() < 0.8 * len(shadowed)
+    ratio = (lit['radiance'][v, u] / flat['radiance'][v, u]).mean(1)
+    dark = AMBIENT / (AMBIENT + (1 - AMBIENT) * SUN[2])
+    assert np.mean(np.abs(ratio[shadowed] - dark) < 1e-3) > 0.98
+    assert np.mean(np.abs(ratio[~shadowed] - 1) < 1e-6) > 0.98
+    # The same through the function the renderer uses.
+    normals = np.tile([0.0, 0.0, 1.0], (len(point), 1))
+    vis = sun_visibility(prims, point, normals)
+    assert np.mean(vis == ~shadowed) > 0.99

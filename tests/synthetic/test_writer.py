@@ -3,12 +3,19 @@ import filecmp
 import importlib.util
 import json
 import os
+import signal
+import subprocess
+import sys
 import warnings
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
+from nuscenes.eval.detection.utils import category_to_detection_name
 from nuscenes.nuscenes import NuScenes
+from nuscenes.utils.data_classes import LidarPointCloud
+from nuscenes.utils.geometry_utils import points_in_box
 from nuscenes.utils.splits import create_splits_scenes
 
 from projects.bevscope.synthetic import (CAMERA_NAMES, SyntheticConfig,
@@ -133,13 +140,19 @@ def test_annotations_and_instances(nusc, synthetic_root):
             for a in anns
             for t in a['attribute_tokens']
         }
-        assert len(attrs) == 1
-        assert attrs.pop().endswith('moving') == info['moving']
+        assert all(len(a['attribute_tokens']) <= 1 for a in anns)
+        if info['detection_class'] in ('traffic_cone', 'barrier'):
+            assert not attrs and not info['moving']
+        else:
+            assert len(attrs) == 1
+            attr = attrs.pop()
+            assert attr == info['attribute']
+            assert attr.endswith(('moving', 'with_rider')) == info['moving']
         for a in anns:
             assert a['visibility_token'] in {'1', '2', '3', '4'}
             w, length, h = a['size']
             assert a['translation'][2] == pytest.approx(h / 2)
-            if category == 'vehicle.car':
+            if category.startswith('vehicle.'):
                 assert length > w
         if info['moving'] and len(anns) > 1:
             v = nusc.box_velocity(anns[0]['token'])
@@ -215,6 +228,12 @@ def test_existing_dataset_needs_overwrite(tmp_path, capsys):
     (['--scale', '1.5'], 'scale must be in'),
     (['--scenes', '11'], 'scenes must be in'),
     (['--seconds', '0.5'], 'seconds must be in'),
+    (['--exposure-range', '1.2', '0.9'], 'exposure_range must be'),
+    (['--exposure-range', '0', '1'], 'exposure_range must be'),
+    (['--read-noise', '-0.01'], 'read_noise must be in'),
+    (['--shot-noise', '0.5'], 'shot_noise must be in'),
+    (['--vignetting', '1.0'], 'vignetting must be in'),
+    (['--white-balance', '-1'], 'white_balance must be in'),
 ])
 def test_bad_options_are_clear_errors(tmp_path, capsys, args, message):
     with pytest.raises(SystemExit) as err:
@@ -239,3 +258,121 @@ def test_marker_describes_encoding(synthetic_root):
     meta = json.loads((Path(synthetic_root) / 'synthetic.json').read_text())
     assert meta['depth_scale'] == writer.DEPTH_SCALE
     assert meta['config']['scenes'] == 2
+
+
+def test_every_detection_class_in_the_val_split(nusc):
+    """Each of the ten classes has val boxes the devkit evaluates."""
+    val = set(create_splits_scenes()['mini_val'])
+    seen = set()
+    for ann in nusc.sample_annotation:
+        scene = nusc.get(
+            'scene',
+            nusc.get('sample', ann['sample_token'])['scene_token'])
+        name = category_to_detection_name(ann['category_name'])
+        assert name is not None, ann['category_name']
+        if scene['name'] in val and ann['num_lidar_pts'] > 0:
+            seen.add(name)
+    assert len(seen) == 10, seen
+
+
+def test_lidar_counts_are_the_returns_of_each_object(nusc, synthetic_root):
+    """num_lidar_pts = LiDAR returns whose object id is the box's."""
+    table = load_instance_table(synthetic_root)
+    index = {v['instance_token']: k for k, v in table.items()}
+    total = inside_checked = 0
+    for sample in nusc.sample:
+        lidar = nusc.get('sample_data', sample['data']['LIDAR_TOP'])
+        points = LidarPointCloud.from_file(
+            os.path.join(synthetic_root, lidar['filename'])).points[:3]
+        ids = np.fromfile(
+            writer.lidar_instance_path(synthetic_root, lidar['filename']),
+            dtype=np.uint16)
+        assert ids.shape == (points.shape[1], )
+        _, boxes, _ = nusc.get_sample_data(lidar['token'])
+        for box in boxes:
+            ann = nusc.get('sample_annotation', box.token)
+            mine = ids == index[ann['instance_token']]
+            assert ann['num_lidar_pts'] == int(mine.sum())
+            total += ann['num_lidar_pts']
+            if mine.any():
+                # Those returns lie on the object, inside its box.
+                assert points_in_box(box, points[:, mine], 1.001).all()
+                inside_checked += 1
+        # A return with an object id belongs to an annotated box, unless
+        # the object is beyond the annotation range (60 m from the ego).
+        annotated = [
+            index[nusc.get('sample_annotation', b.token)['instance_token']]
+            for b in boxes
+        ]
+        other = (ids > 0) & ~np.isin(ids, annotated)
+        assert np.all(np.linalg.norm(points[:2, other], axis=0) > 52.0)
+    assert total > 1000 and inside_checked > 20
+
+
+def _generate_in_child(out: Path, kill: bool) -> subprocess.CompletedProcess:
+    """Run ``generate`` (MICRO) in a child; ``kill``: it SIGKILLs itself
+    in its first render task."""
+    code = f"""
+import os, signal, sys
+sys.path.insert(0, {str(ROOT)!r})
+from projects.bevscope.synthetic import SyntheticConfig, generate, writer
+if {kill!r}:
+    writer.render_task = lambda task: os.kill(os.getpid(), signal.SIGKILL)
+generate({str(out)!r}, SyntheticConfig(**{MICRO.__dict__!r}), progress=False)
+"""
+    return subprocess.run([sys.executable, '-c', code],
+                          capture_output=True,
+                          text=True,
+                          timeout=300)
+
+
+def test_killed_run_is_cleaned_up_by_the_next(tmp_path, capsys):
+    out = tmp_path / 'data'
+    child = _generate_in_child(out, kill=True)
+    assert child.returncode == -signal.SIGKILL
+    stale = [p.name for p in tmp_path.iterdir()]
+    assert len(stale) == 1 and stale[0].startswith('.data.tmp-'), stale
+    # A folder of the same pattern whose process lives is left alone.
+    sleeper = subprocess.Popen(['sleep', '60'])
+    try:
+        alive = tmp_path / f'.data.tmp-{sleeper.pid}'
+        alive.mkdir()
+        generate(str(out), MICRO, progress=False)
+        said = capsys.readouterr().out
+        assert f'removed stale temporary folder {tmp_path / stale[0]}' in \
+            said
+        assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+            [alive.name, 'data'])
+        assert (out / 'v1.0-mini' / 'scene.json').is_file()
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+
+
+def test_clean_world_and_camera_model(tmp_path, synthetic_root):
+    clean_cfg = SyntheticConfig(**{**MICRO.__dict__, 'clean': True})
+    clean = Path(generate(str(tmp_path / 'clean'), clean_cfg, progress=False))
+    noisy = Path(generate(str(tmp_path / 'noisy'), MICRO, progress=False))
+    table = json.loads((clean / writer.CAMERA_TABLE).read_text())
+    assert not table['model'] and table['vignetting'] == 0
+    assert all(g == [1.0, 1.0, 1.0] for g in table['gains'].values())
+    # Same world, same depth; only the pixels differ.
+    for a, b in zip(
+            sorted((clean / 'v1.0-mini').glob('*.json')),
+            sorted((noisy / 'v1.0-mini').glob('*.json'))):
+        assert filecmp.cmp(a, b, shallow=False), a.name
+    jpg = sorted(clean.glob('samples/CAM_FRONT/*.jpg'))[0]
+    img_clean = cv2.imread(str(jpg)).astype(float)
+    img_noisy = cv2.imread(str(noisy / jpg.relative_to(clean))).astype(float)
+    assert np.abs(img_clean - img_noisy).mean() > 2.0
+    # The default world's cameras differ: gains of one instant.
+    table = json.loads(
+        (Path(synthetic_root) / writer.CAMERA_TABLE).read_text())
+    assert table['model'] and table['vignetting'] == MICRO.vignetting
+    first = {}
+    for name, gains in table['gains'].items():
+        cam = name.split('/')[1]
+        first.setdefault(cam, gains)
+    green = np.array([g[1] for g in first.values()])
+    assert len(green) == 6 and green.max() / green.min() > 1.15
+    assert green.min() >= 0.8 * 0.97 and green.max() <= 1.25 * 1.03

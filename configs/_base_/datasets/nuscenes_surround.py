@@ -10,6 +10,11 @@ cam_names = [
     'CAM_BACK_LEFT', 'CAM_BACK_RIGHT'
 ]
 frame_ids = [0, -1, 1]  # index 0 is the target frame
+# The temporal BEV's history: the previous keyframe (0.5 s earlier, as
+# BEVFormer), loaded after the frames above in training and evaluation
+# alike, for every variant (an encoder without history ignores it), so that
+# all variants see the same samples and frames.
+history_frame = 'prev_keyframe'
 img_size = (352, 640)  # network input (H, W)
 
 train_pipeline = [
@@ -36,10 +41,11 @@ train_dataloader = dict(
         ann_file='bevscope_infos_train.pkl',
         cam_names=cam_names,
         frame_ids=frame_ids,
+        history_frame=history_frame,
         pipeline=train_pipeline,
         test_mode=False,
         backend_args=backend_args))
-# evaluation reads only the target frame
+# evaluation reads the target frame (and the history frame)
 val_dataloader = dict(
     batch_size=1,
     num_workers=4,
@@ -52,6 +58,7 @@ val_dataloader = dict(
         ann_file='bevscope_infos_val.pkl',
         cam_names=cam_names,
         frame_ids=[0],
+        history_frame=history_frame,
         pipeline=test_pipeline,
         test_mode=True,
         backend_args=backend_args))

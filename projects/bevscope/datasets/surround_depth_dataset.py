@@ -1,14 +1,19 @@
 """Surround-view self-supervised depth dataset on mmdet3d's NuScenesDataset."""
+import logging
 import os.path as osp
 from typing import Callable, List, Optional, Sequence, Union
 
 from mmdet3d.datasets import NuScenesDataset
 from mmdet3d.registry import DATASETS
 from mmengine.fileio import exists, load
+from mmengine.logging import print_log
 
-from .converters import ADJACENT_KEYS, CAM_NAMES, INFO_FORMAT, INFO_VERSION
+from ..utils import BadImageError, WorkerCounter
+from .converters import (ADJACENT_KEYS, CAM_NAMES, HISTORY_KEYS, INFO_FORMAT,
+                         INFO_VERSION)
 
 MISSING_ADJACENT = ('error', 'drop', 'repeat')
+ON_BAD_IMAGE = ('fail', 'skip')
 
 
 @DATASETS.register_module()
@@ -45,13 +50,28 @@ class SurroundDepthDataset(NuScenesDataset):
             requested neighbour: ``'error'``, ``'drop'`` the sample, or
             ``'repeat'`` the target frame in its place (zero motion).
             Defaults to 'error'.
+        history_frame (str, optional): A history frame for the temporal BEV,
+            loaded after the ``frame_ids`` frames (the last index of T) and
+            named at the end of the sample's ``frame_ids``: the info key
+            ``'prev_keyframe'`` (the previous keyframe, 0.5 s earlier, as
+            BEVFormer) or ``'prev'`` (the previous adjacent frame). Where a
+            sample has none (a scene start) the target frame stands in
+            (zero motion). Defaults to None (no history frame).
+        on_bad_image (str): A sample with an image that is empty, truncated
+            or undecodable (``BadImageError``): ``'fail'`` (raise, naming
+            the file) or ``'skip'`` it (training only: one warning line
+            naming the file, another sample is drawn; ``bad_image_counter``
+            counts them, ``BEVScopeBadImageHook`` logs the count at the end
+            of each epoch). Defaults to 'fail'.
         modality (dict, optional): Defaults to cameras only.
         data_prefix (dict, optional): Path prefixes of mmdet3d (``img``, a
             camera name, ``pts``). Defaults to None (all ``''``: the paths
             in the info file are relative to ``data_root``).
         filter_empty_gt (bool): Defaults to False (self-supervision needs
             no boxes).
-        **kwargs: Passed to ``NuScenesDataset``.
+        **kwargs: Passed to ``NuScenesDataset``; ``metainfo=dict(classes=
+            [...])`` (a detection config) orders the box labels as a
+            detection head's tasks, each name a nuScenes detection class.
     """
     METAINFO = {
         k: v
@@ -65,6 +85,8 @@ class SurroundDepthDataset(NuScenesDataset):
                  cam_names: Optional[Sequence[str]] = None,
                  frame_ids: Sequence[int] = (0, -1, 1),
                  missing_adjacent: str = 'error',
+                 history_frame: Optional[str] = None,
+                 on_bad_image: str = 'fail',
                  modality: Optional[dict] = None,
                  data_prefix: Optional[dict] = None,
                  filter_empty_gt: bool = False,
@@ -86,6 +108,25 @@ class SurroundDepthDataset(NuScenesDataset):
             raise ValueError(f'missing_adjacent must be one of '
                              f'{MISSING_ADJACENT}, got "{missing_adjacent}"')
         self.missing_adjacent = missing_adjacent
+        if history_frame is not None and history_frame not in HISTORY_KEYS:
+            raise ValueError(f'history_frame must be one of {HISTORY_KEYS} '
+                             f'or None, got "{history_frame}"')
+        self.history_frame = history_frame
+        if on_bad_image not in ON_BAD_IMAGE:
+            raise ValueError(f'on_bad_image must be one of {ON_BAD_IMAGE}, '
+                             f'got "{on_bad_image}"')
+        if on_bad_image == 'skip' and kwargs.get('test_mode', False):
+            raise ValueError('on_bad_image="skip" is for training; an '
+                             'evaluation (test_mode=True) must read every '
+                             'sample')
+        self.on_bad_image = on_bad_image
+        self.bad_image_counter = WorkerCounter()
+        classes = (kwargs.get('metainfo') or {}).get('classes', ())
+        unknown = [c for c in classes if c not in self.METAINFO['classes']]
+        if unknown:
+            raise ValueError(f'metainfo classes {unknown} are not nuScenes '
+                             f'detection classes '
+                             f'{list(self.METAINFO["classes"])}')
         super().__init__(
             data_root=data_root,
             ann_file=ann_file,
@@ -94,6 +135,32 @@ class SurroundDepthDataset(NuScenesDataset):
             data_prefix=data_prefix or dict(img='', pts='', sweeps=''),
             filter_empty_gt=filter_empty_gt,
             **kwargs)
+
+    def prepare_data(self, index: int) -> Optional[dict]:
+        """The pipeline's output for a sample; None skips a bad image.
+
+        With ``on_bad_image='skip'`` a :class:`BadImageError` is logged in
+        one line, counted in ``bad_image_counter`` and answered with None,
+        on which mmengine's ``BaseDataset.__getitem__`` draws another
+        sample (training only).
+
+        Args:
+            index (int): Sample index.
+
+        Returns:
+            dict or None: ``inputs`` and ``data_samples``.
+        """
+        try:
+            return super().prepare_data(index)
+        except BadImageError as err:
+            if self.on_bad_image != 'skip':
+                raise
+            self.bad_image_counter.add()
+            print_log(
+                f'{err}; sample skipped (on_bad_image="skip")',
+                logger='current',
+                level=logging.WARNING)
+            return None
 
     def _check_metainfo(self, annotations: dict) -> None:
         """Raise unless the info file is a BEVScope info file that fits."""
@@ -149,7 +216,31 @@ class SurroundDepthDataset(NuScenesDataset):
                     k: v
                     for k, v in img.items() if k not in ADJACENT_KEYS.values()
                 }
+            self._fill_history(info, cam)
         return True
+
+    def _fill_history(self, info: dict, cam: str) -> None:
+        """Put the target frame where a camera has no history frame.
+
+        Raises:
+            KeyError: The info file has no such key at all (made before
+                history frames were written).
+        """
+        key, img = self.history_frame, info['images'][cam]
+        if key is None:
+            return
+        if key not in img:
+            raise KeyError(f'sample {info["token"]} in {self.ann_file}: '
+                           f'camera {cam} has no "{key}" entry for '
+                           f'history_frame="{key}"; regenerate the info '
+                           f'file with tools/create_data.py or set '
+                           f'history_frame=None')
+        if img[key] is None:
+            img[key] = {
+                k: v
+                for k, v in img.items()
+                if k not in (*ADJACENT_KEYS.values(), *HISTORY_KEYS)
+            }
 
     def load_data_list(self) -> List[dict]:
         """Load, check and parse the info file.
@@ -198,7 +289,7 @@ class SurroundDepthDataset(NuScenesDataset):
         """
         info['images'] = {cam: info['images'][cam] for cam in self.cam_names}
         for cam, img in info['images'].items():
-            for key in ADJACENT_KEYS.values():
+            for key in {*ADJACENT_KEYS.values(), *HISTORY_KEYS}:
                 if img.get(key) is not None:
                     img[key]['img_path'] = osp.join(
                         self._img_prefix(cam), img[key]['img_path'])
@@ -211,4 +302,6 @@ class SurroundDepthDataset(NuScenesDataset):
                 osp.dirname(self.ann_file), info['sparse_depth_path'])
         info['cam_names'] = list(self.cam_names)
         info['frame_ids'] = list(self.frame_ids)
+        if self.history_frame is not None:
+            info['frame_ids'].append(self.history_frame)
         return super().parse_data_info(info)

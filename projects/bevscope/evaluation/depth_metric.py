@@ -1,6 +1,6 @@
 """Surround-view depth metric: SurroundDepth's protocol, made cheap."""
 from collections.abc import Mapping
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence, Union
 
 import numpy as np
 import torch
@@ -15,6 +15,8 @@ from .functional import (DEPTH_METRICS, compute_depth_errors, median_ratio,
 
 #: Scaling protocols, each always reported; 'median' gives the headline keys.
 PROTOCOLS = ('median', 'scale_aware')
+#: Ground-truth kinds: sparse LiDAR points, or dense true depth (synthetic).
+GT_KINDS = ('lidar', 'dense')
 #: Column headers of the printed tables, in :data:`DEPTH_METRICS` order.
 TABLE_HEADERS = ('Abs Rel', 'Sq Rel', 'RMSE', 'RMSE log', 'a1', 'a2', 'a3')
 
@@ -58,20 +60,34 @@ class SurroundDepthMetric(BaseMetric):
       (1 m/s by default, above the jitter of annotation-derived speeds and
       below walking pace). Median scaling uses the whole image's ratio, so
       these numbers show how the moving objects sit in the scene's scale.
+    - Ground truth kinds (``gt``): ``'lidar'``, the sparse points above;
+      ``'dense'``, the dense true depth of the synthetic world
+      (``gt_dense_depth``, (N, H, W) at the network input resolution, 0
+      where there is none; see ``LoadSurroundDenseDepth``), scored at every
+      pixel with depth in range, with the same protocols, subsets and
+      clamping (a pixel is inside a box when its original-resolution
+      position, through ``img_aug_matrix``, is). The sparse LiDAR GT is
+      not motion-compensated between the LiDAR and camera times, so on
+      moving objects even the true depth scores Abs Rel ~0.09 against it;
+      the dense GT has no such floor. ``gt=('lidar', 'dense')`` reports
+      both, side by side.
 
     Returned keys (mmengine prefixes ``depth/``), built as
-    ``[scale_aware/][dynamic/ | moving_objects/][CAMERA/]metric``:
-    ``abs_rel`` ... ``a3`` ('all', median scaling; the headline),
-    ``scale_aware/abs_rel``, ``CAM_FRONT/abs_rel``,
+    ``[scale_aware/][dense/][dynamic/ | moving_objects/][CAMERA/]metric``:
+    ``abs_rel`` ... ``a3`` ('all', median scaling, LiDAR GT; the
+    headline), ``scale_aware/abs_rel``, ``CAM_FRONT/abs_rel``,
     ``scale_aware/CAM_FRONT/abs_rel``, ``dynamic/abs_rel``,
-    ``moving_objects/abs_rel``, ``scale_aware/dynamic/abs_rel`` and so on.
+    ``moving_objects/abs_rel``, ``scale_aware/dynamic/abs_rel`` and so on;
+    the dense GT's keys carry ``dense/`` (``dense/abs_rel``,
+    ``scale_aware/dense/CAM_FRONT/abs_rel``, ...).
     Subsets give only their 'all' row as keys; the tables printed to the
     log show every camera. An empty subset is left out with a log line.
 
     Required data-sample fields (a ``Det3DDataSample`` or its ``to_dict()``,
     as mmengine's Evaluator passes it): ``pred_depth`` (PixelData with
     ``depth`` (N, H, W) in metres at network input resolution),
-    ``gt_depth`` (list of N float32 arrays (M_i, 3)), metainfo
+    ``gt_depth`` (list of N float32 arrays (M_i, 3)) for the LiDAR GT and
+    ``gt_dense_depth`` ((N, H, W) array) for the dense GT, metainfo
     ``cam_names`` (N) and ``img_aug_matrix`` (N, 3, 3). Optional:
     ``object_speeds`` (K,) for the dynamic subset, ``gt_depth_boxes`` (list
     of N arrays (K_i, 5): x1, y1, x2, y2 at original resolution, speed) for
@@ -88,6 +104,8 @@ class SurroundDepthMetric(BaseMetric):
             many objects are fast. Defaults to 2.
         moving_speed_thr (float): Speed (m/s) above which a GT box counts
             as a moving object. Defaults to 1.0.
+        gt (str | Sequence[str]): Ground truth kind(s) from
+            :data:`GT_KINDS`, in report order. Defaults to 'lidar'.
         collect_device (str): Device for collecting results across ranks,
             'cpu' or 'gpu'. Defaults to 'cpu'.
         prefix (str, optional): Prefix of the metric names; None gives
@@ -103,6 +121,7 @@ class SurroundDepthMetric(BaseMetric):
                  dynamic_speed_thr: float = 10.0,
                  dynamic_min_objects: int = 2,
                  moving_speed_thr: float = 1.0,
+                 gt: Union[str, Sequence[str]] = 'lidar',
                  collect_device: str = 'cpu',
                  prefix: Optional[str] = None,
                  collect_dir: Optional[str] = None) -> None:
@@ -117,6 +136,12 @@ class SurroundDepthMetric(BaseMetric):
         if dynamic_min_objects < 1:
             raise ValueError('dynamic_min_objects must be >= 1, got '
                              f'{dynamic_min_objects}')
+        kinds = (gt, ) if isinstance(gt, str) else tuple(gt)
+        if not kinds or len(
+                set(kinds)) != len(kinds) or not set(kinds) <= set(GT_KINDS):
+            raise ValueError(f'SurroundDepthMetric: gt must be one or more '
+                             f'distinct kinds of {GT_KINDS}, got {gt!r}')
+        self.gt_kinds = kinds
         self.eval_min_depth = eval_min_depth
         self.eval_max_depth = eval_max_depth
         self.dynamic_speed_thr = dynamic_speed_thr
@@ -153,24 +178,45 @@ class SurroundDepthMetric(BaseMetric):
             raise ValueError(
                 'SurroundDepthMetric got no samples: check the val/test '
                 'dataloader and that the model sets `pred_depth`')
+        metrics = {}
+        for kind in self.gt_kinds:
+            metrics.update(self._compute_kind(results, kind))
+        return metrics
+
+    def _compute_kind(self, results: List[dict],
+                      kind: str) -> Dict[str, float]:
+        """The metrics of one ground-truth kind (see the class docstring).
+
+        Args:
+            results (list[dict]): The results of :meth:`process`.
+            kind (str): One of :attr:`gt_kinds`.
+
+        Returns:
+            dict[str, float]: The metrics, keys with ``dense/`` for the
+            dense GT.
+        """
         images = [
-            image for sample in results for image in sample['cams'].values()
+            sample['cams'][cam][kind] for sample in results
+            for cam in sample['cams']
         ]
+        what = 'GT depth point' if kind == 'lidar' else 'dense GT pixel'
         num_used = sum(image['num_used'] for image in images)
         if num_used == 0:
             raise ValueError(
-                'SurroundDepthMetric: no GT depth point survived in '
+                f'SurroundDepthMetric: no {what} survived in '
                 f'{len(results)} samples ({len(images)} camera images): '
-                f"{sum(i['num_gt'] for i in images)} points in all, "
+                f"{sum(i['num_gt'] for i in images)} in all, "
                 f"{sum(i['num_in_range'] for i in images)} within "
                 f'({self.eval_min_depth}, {self.eval_max_depth}) m, none '
-                'inside the network input. Check `gt_depth`, '
-                '`img_aug_matrix` and the evaluation depth range')
+                'inside the network input. Check `gt_depth` / '
+                '`gt_dense_depth`, `img_aug_matrix` and the evaluation '
+                'depth range')
         num_empty = sum(image['num_used'] == 0 for image in images)
         if num_empty:
             print_log(
-                f'SurroundDepthMetric: {num_empty} of {len(images)} camera '
-                'images have no usable GT point and are left out',
+                f'SurroundDepthMetric ({kind} GT): {num_empty} of '
+                f'{len(images)} camera images have no usable GT and are '
+                'left out',
                 logger='current')
 
         no_speeds = sum(sample['dynamic'] is None for sample in results)
@@ -182,10 +228,10 @@ class SurroundDepthMetric(BaseMetric):
         metrics = {}
         for subset, (samples, region) in subsets.items():
             for protocol in PROTOCOLS:
-                table = self._reduce(samples, region, protocol)
+                table = self._reduce(samples, kind, region, protocol)
                 if table is None:
                     continue
-                self._log_table(table, subset, protocol, len(samples))
+                self._log_table(table, kind, subset, protocol, len(samples))
                 # 'all' first: the headline leads the logged line
                 rows = ['all']
                 if subset == 'full':
@@ -194,6 +240,7 @@ class SurroundDepthMetric(BaseMetric):
                     for name, value in table['rows'][row].items():
                         parts = [
                             protocol if protocol != 'median' else None,
+                            kind if kind != 'lidar' else None,
                             subset if subset != 'full' else None,
                             row if row != 'all' else None, name
                         ]
@@ -208,8 +255,8 @@ class SurroundDepthMetric(BaseMetric):
         if not any(image['moving_objects']['median'] is not None
                    for image in images):
             print_log(
-                'SurroundDepthMetric: no GT point inside the box of an '
-                f'object faster than {self.moving_speed_thr} m/s; '
+                f'SurroundDepthMetric ({kind} GT): no GT inside the box of '
+                f'an object faster than {self.moving_speed_thr} m/s; '
                 'moving_objects not reported',
                 logger='current')
         return metrics
@@ -226,7 +273,9 @@ class SurroundDepthMetric(BaseMetric):
             :meth:`_process_image`.
         """
         token = sample.get('token', sample.get('sample_idx', '<unknown>'))
-        for key in ('pred_depth', 'gt_depth', 'cam_names', 'img_aug_matrix'):
+        gt_keys = dict(lidar='gt_depth', dense='gt_dense_depth')
+        needed = [gt_keys[kind] for kind in self.gt_kinds]
+        for key in ('pred_depth', *needed, 'cam_names', 'img_aug_matrix'):
             if key not in sample:
                 raise KeyError(f'SurroundDepthMetric: data sample {token} '
                                f'has no `{key}`')
@@ -236,7 +285,8 @@ class SurroundDepthMetric(BaseMetric):
         depth = torch.as_tensor(
             pred['depth'] if isinstance(pred, Mapping) else pred)
         cam_names = list(sample['cam_names'])
-        gt_depth = sample['gt_depth']
+        gt_depth = sample.get('gt_depth')
+        dense = sample.get('gt_dense_depth')
         aug = torch.as_tensor(np.asarray(sample['img_aug_matrix']))
         boxes = sample.get('gt_depth_boxes')
         num_cams = len(cam_names)
@@ -245,11 +295,25 @@ class SurroundDepthMetric(BaseMetric):
                 f'SurroundDepthMetric: sample {token}: `pred_depth.depth` '
                 f'must be (N, H, W) with N = {num_cams} cameras, got '
                 f'{tuple(depth.shape)}')
-        if len(gt_depth) != num_cams or aug.shape != (num_cams, 3, 3):
+        if aug.shape != (num_cams, 3, 3) or ('lidar' in self.gt_kinds
+                                             and len(gt_depth) != num_cams):
             raise ValueError(
                 f'SurroundDepthMetric: sample {token}: `gt_depth` has '
-                f'{len(gt_depth)} entries and `img_aug_matrix` shape '
+                f'{len(gt_depth or [])} entries and `img_aug_matrix` shape '
                 f'{tuple(aug.shape)}, expected {num_cams} cameras')
+        if 'dense' in self.gt_kinds:
+            if isinstance(dense, BaseDataElement):
+                dense = dense.to_dict()
+            if isinstance(dense, Mapping):
+                dense = dense['depth']
+            dense = torch.as_tensor(np.asarray(dense, dtype=np.float32))
+            if dense.shape != depth.shape:
+                raise ValueError(
+                    f'SurroundDepthMetric: sample {token}: '
+                    f'`gt_dense_depth` is {tuple(dense.shape)}, the '
+                    f'prediction {tuple(depth.shape)}; the dense GT must be '
+                    'at the network input resolution (place '
+                    'LoadSurroundDenseDepth after the resize)')
         if boxes is not None and len(boxes) != num_cams:
             raise ValueError(
                 f'SurroundDepthMetric: sample {token}: `gt_depth_boxes` has '
@@ -262,9 +326,15 @@ class SurroundDepthMetric(BaseMetric):
             dynamic = num_fast >= self.dynamic_min_objects
         cams = {}
         for i, cam in enumerate(cam_names):
-            cams[cam] = self._process_image(
-                depth[i], gt_depth[i], aug[i],
-                None if boxes is None else boxes[i], f'{token} {cam}')
+            cam_boxes = None if boxes is None else boxes[i]
+            where = f'{token} {cam}'
+            cams[cam] = {}
+            if 'lidar' in self.gt_kinds:
+                cams[cam]['lidar'] = self._process_image(
+                    depth[i], gt_depth[i], aug[i], cam_boxes, where)
+            if 'dense' in self.gt_kinds:
+                cams[cam]['dense'] = self._process_dense(
+                    depth[i], dense[i], aug[i], cam_boxes, where)
         return dict(token=token, dynamic=dynamic, cams=cams)
 
     def _process_image(self, depth: torch.Tensor, gt: np.ndarray,
@@ -303,6 +373,58 @@ class SurroundDepthMetric(BaseMetric):
         keep = read['inside']
         pred = read['depth'][keep].cpu().numpy().astype(np.float64)
         gt = gt[keep].cpu().numpy().astype(np.float64)
+        return self._score(result, gt[:, 2], pred,
+                           self._in_moving_boxes(gt[:, :2], boxes), where)
+
+    def _process_dense(self, depth: torch.Tensor, gt: torch.Tensor,
+                       aug: torch.Tensor, boxes: Optional[np.ndarray],
+                       where: str) -> dict:
+        """Errors of one camera image against its dense GT.
+
+        Args:
+            depth (Tensor): Predicted depth at input resolution, (H, W).
+            gt (Tensor): True depth at input resolution, (H, W), 0 = none.
+            aug (Tensor): ``img_aug_matrix`` of this camera, (3, 3).
+            boxes (np.ndarray, optional): (K, 5) x1, y1, x2, y2, speed.
+            where (str): Sample token and camera, for error messages.
+
+        Returns:
+            dict: as :meth:`_process_image`.
+        """
+        gt = gt.to(depth.device).float()
+        valid = (gt > self.eval_min_depth) & (gt < self.eval_max_depth)
+        result = dict(
+            num_gt=int((gt > 0).sum()),
+            num_in_range=int(valid.sum()),
+            num_used=0,
+            full=dict.fromkeys(PROTOCOLS),
+            moving_objects=dict.fromkeys(PROTOCOLS))
+        if result['num_in_range'] == 0:
+            return result
+        v, u = torch.nonzero(valid, as_tuple=True)
+        uv = torch.stack([u, v], dim=1).double().cpu()
+        # Input pixels back to the original image, for the boxes.
+        original = pixels_to_input(uv, torch.linalg.inv(aug.double()))
+        pred = depth[valid].cpu().numpy().astype(np.float64)
+        return self._score(result, gt[valid].cpu().numpy().astype(np.float64),
+                           pred, self._in_moving_boxes(original.numpy(),
+                                                       boxes), where)
+
+    def _score(self, result: dict, gt: np.ndarray, pred: np.ndarray,
+               moving: np.ndarray, where: str) -> dict:
+        """Fill ``result`` with the errors of matched GT and predictions.
+
+        Args:
+            result (dict): The image's result with its point counts.
+            gt (np.ndarray): (M,) GT depths in range. pred (np.ndarray):
+                (M,) predicted depths there.
+            moving (np.ndarray): (M,) bool, inside a moving object's box.
+            where (str): Sample token and camera, for error messages.
+
+        Returns:
+            dict: ``result`` with ``num_used``, ``full`` and
+            ``moving_objects`` (protocol -> errors or None).
+        """
         result['num_used'] = len(gt)
         if len(gt) == 0:
             return result
@@ -312,16 +434,15 @@ class SurroundDepthMetric(BaseMetric):
                 f'SurroundDepthMetric: {where}: the predicted depth is '
                 f'non-finite or non-positive at {int(bad.sum())} of '
                 f'{len(pred)} GT pixels')
-
-        ratios = dict(median=median_ratio(gt[:, 2], pred), scale_aware=1.0)
-        moving = self._in_moving_boxes(gt[:, :2], boxes)
+        ratios = dict(median=median_ratio(gt, pred), scale_aware=1.0)
         for protocol, ratio in ratios.items():
+            # Clamped after scaling, as SurroundDepth's protocol.
             scaled = np.clip(pred * ratio, self.eval_min_depth,
                              self.eval_max_depth)
-            result['full'][protocol] = compute_depth_errors(gt[:, 2], scaled)
+            result['full'][protocol] = compute_depth_errors(gt, scaled)
             if moving.any():
                 result['moving_objects'][protocol] = compute_depth_errors(
-                    gt[moving, 2], scaled[moving])
+                    gt[moving], scaled[moving])
         return result
 
     def _in_moving_boxes(self, uv: np.ndarray,
@@ -344,12 +465,13 @@ class SurroundDepthMetric(BaseMetric):
                   & (v <= boxes[:, 3]))
         return inside.any(axis=1)
 
-    def _reduce(self, samples: List[dict], region: str,
+    def _reduce(self, samples: List[dict], kind: str, region: str,
                 protocol: str) -> Optional[Dict[str, dict]]:
         """Per-camera means of per-image errors, and their mean 'all'.
 
         Args:
             samples (list[dict]): Results of :meth:`_process_sample`.
+            kind (str): Ground-truth kind, one of :data:`GT_KINDS`.
             region (str): 'full' or 'moving_objects'.
             protocol (str): One of :data:`PROTOCOLS`.
 
@@ -362,7 +484,7 @@ class SurroundDepthMetric(BaseMetric):
         per_cam: Dict[str, List[dict]] = {}
         for sample in samples:
             for cam, image in sample['cams'].items():
-                errors = image[region][protocol]
+                errors = image[kind][region][protocol]
                 if errors is not None:
                     per_cam.setdefault(cam, []).append(errors)
         if not per_cam:
@@ -382,12 +504,13 @@ class SurroundDepthMetric(BaseMetric):
         num_images['all'] = sum(num_images.values())
         return dict(rows=table, num_images=num_images)
 
-    def _log_table(self, table: dict, subset: str, protocol: str,
+    def _log_table(self, table: dict, kind: str, subset: str, protocol: str,
                    num_samples: int) -> None:
         """Print one table (rows: cameras + all) to the log.
 
         Args:
             table (dict): The output of :meth:`_reduce`.
+            kind (str): Ground-truth kind.
             subset (str): 'full', 'dynamic' or 'moving_objects'.
             protocol (str): One of :data:`PROTOCOLS`.
             num_samples (int): Samples in the subset.
@@ -399,5 +522,6 @@ class SurroundDepthMetric(BaseMetric):
                 str(table['num_images'][row])
             ])
         scaling = 'median scaling' if protocol == 'median' else 'scale-aware'
-        title = f' depth {subset}, {scaling}, {num_samples} samples '
+        gt = '' if kind == 'lidar' else f'{kind} GT, '
+        title = f' depth {subset}, {gt}{scaling}, {num_samples} samples '
         print_log('\n' + AsciiTable(lines, title).table, logger='current')

@@ -15,18 +15,23 @@ import torch
 import torch.nn.functional as F
 from mmdet3d.models.detectors import Base3DDetector
 from mmdet3d.registry import MODELS
+from mmdet3d.structures import LiDARInstance3DBoxes
 from mmdet3d.structures.det3d_data_sample import SampleList
 from mmdet3d.utils import ConfigType, OptConfigType, OptMultiConfig
 from mmengine.dist import all_reduce, is_distributed
 from mmengine.logging import print_log
-from mmengine.structures import PixelData
-from torch import Tensor
+from mmengine.structures import InstanceData, PixelData
+from torch import Tensor, nn
 
+from ..datasets import SurroundDepthDataset
+from .bev_encoders.base import BaseBEVEncoder, eval_mode
+from .dense_heads import check_det_classes, det_loss_terms, fit_det_head
 from .geometry import depth_to_disp, disp_to_depth, inverse, warp
-from .losses import AdaptivePhotometricLoss
+from .losses import AdaptivePhotometricLoss, PhotometricLoss
 from .losses.depth_consistency import ring_pairs
 
 SOURCES = ('temporal', 'spatial', 'spatio_temporal')
+SPATIAL_MODES = ('separate', 'min')
 
 
 @MODELS.register_module()
@@ -37,21 +42,53 @@ class BEVScope(Base3DDetector):
     ``imgs_raw`` (B, N, T, 3, H, W), ``cam2img``/``cam2ego``/``ego2global``
     (B, N, T, 4, 4) per frame, ``lidar2img`` (B, N, 4, 4), ``lidar2ego`` and
     ``lidar_ego2global`` (B, 4, 4). Index 0 of T is the target frame; the
-    data samples' ``frame_ids`` name the others.
+    data samples' ``frame_ids`` name the others. A history frame for the
+    temporal BEV, when the dataset loads one (``history_frame``), is the
+    last index of T and is named by a string at the end of ``frame_ids``
+    (e.g. ``[0, -1, 1, 'prev_keyframe']``); the losses never see it.
 
-    Temporal BEV: when the batch holds frame -1 and the encoder is given,
-    the previous BEV is built from the t-1 images without gradient, in the
-    LiDAR frame placed at the ego pose of camera 0's t-1 frame, and passed
-    with ``curr2prev`` to the encoder. Nothing is kept between batches (so
-    ``--resume`` continues exactly and samples are independent).
+    BEV encoder: any :class:`BaseBEVEncoder`; the model relies only on its
+    contract. An encoder that ``uses_history`` (BEVFormer, BEVDet4D) gets
+    the ``state`` of the history frame with ``curr2prev`` when the batch
+    has a history frame and ``temporal_bev``: built from the history images
+    without gradient and with backbone, neck and encoder in eval mode, in
+    the LiDAR frame placed at the ego pose of camera 0's history frame.
+    Nothing is kept between batches in training (so ``--resume`` continues
+    exactly and samples are independent). In evaluation, with
+    ``history_cache`` and the previous keyframe as history, the state of
+    each sample is kept for the next one: when a sample's predecessor in
+    its scene (same ``scene_token``, ``frame_idx - 1``) was the last batch
+    seen, its state is reused instead of running backbone and encoder on
+    the history images (BEVFormer's ``prev_frame_info``); at a scene start,
+    after a gap or out of order, the state is computed. ``train()`` clears
+    it. With BEVFormer the reused state is the BEV that itself saw its
+    history (recursive, as BEVFormer's test), the computed one saw none (as
+    in training); with BEVDet4D the two are the same.
 
     Photometric sources (``sources``): ``temporal`` (the adjacent frames of
     the same camera, predicted motion), ``spatial`` (the two ring neighbours
     at t, known extrinsics and per-camera ego poses: metric scale) and
     ``spatio_temporal`` (ring neighbours at t +- 1, predicted motion of the
-    neighbour composed with the extrinsics). All compete in one per-pixel
-    minimum (FSM); warped pixels outside a source image never win; the
-    unwarped temporal sources are the automasking candidates.
+    neighbour composed with the extrinsics). Warped pixels outside a source
+    image never win; the unwarped temporal sources are the automasking
+    candidates. ``spatial_mode`` says where the cross-camera sources go:
+    ``'separate'`` (DESIGN "Losses", SurroundDepth): the temporal sources
+    compete in one per-pixel minimum (``loss_photometric``) and the
+    cross-camera ones form a term of their own (``loss_spatial``: their
+    per-pixel minimum, plain photometric error, no automasking, counted
+    only where a neighbour sees the pixel, times ``spatial_weight``), which
+    always pulls towards the metric scale; ``'min'`` (FSM): all sources in
+    one minimum, where a spatial pixel that gets worse at a wrong scale
+    simply loses to a temporal candidate. All losses compare the
+    un-augmented ``imgs_raw``; the networks see ``imgs``.
+
+    Focal-normalised depth (``focal_scale``, paper Sec. IV after Lee et al.
+    and SurroundDepth): the network's depth is that of a camera of focal
+    length ``focal_scale``; the metric depth, for the losses and the
+    prediction alike, is it times ``fx / focal_scale`` with ``fx`` of each
+    camera's ``cam2img`` at the network input, so one decoder serves
+    cameras of different focal lengths (``min_depth``, ``max_depth`` and
+    ``init_depth`` are then normalised depths).
 
     A non-finite loss term skips the update: a warning names the term(s)
     and every loss is replaced by a zero leaf tensor, so backward writes no
@@ -75,22 +112,53 @@ class BEVScope(Base3DDetector):
         img_neck (dict, optional): Neck between backbone stages and BEV
             encoder, e.g. ``mmdet.FPN``; ``in_channels`` is filled in from
             the backbone. Defaults to None.
-        bev_encoder (dict, optional): BEV encoder config; None gives the
-            camera-only ablation. Defaults to None.
+        bev_encoder (dict, optional): BEV encoder config (a
+            :class:`BaseBEVEncoder`); None gives the camera-only ablation.
+            Its ``in_channels`` and ``num_levels`` must match the neck's
+            outputs (checked at build). Defaults to None.
         pose_loss (dict, optional): PoseConsistencyLoss config.
             Defaults to None.
         depth_cons_loss (dict, optional): DepthConsistencyLoss config.
             Defaults to None.
         sources (Sequence[str]): Photometric sources, a subset of
             ``('temporal', 'spatial', 'spatio_temporal')``.
-            Defaults to ('temporal', ).
-        temporal_bev (bool): Give the BEV encoder the previous frame's BEV
-            when frame -1 is in the batch. Defaults to True.
+            Defaults to ('temporal', 'spatial').
+        spatial_mode (str, optional): ``'separate'`` or ``'min'`` (see
+            above); None when ``sources`` has no cross-camera source.
+            Defaults to 'separate'.
+        spatial_weight (float): Weight of ``loss_spatial`` with
+            ``spatial_mode='separate'`` (SurroundDepth: 0.06).
+            Defaults to 0.06.
+        temporal_bev (bool): Give an encoder that ``uses_history`` the
+            history frame's state when the batch has a history frame;
+            False builds every BEV from the target frame alone (ablation).
+            Defaults to True.
+        zero_bev (bool): Feed ScopeHead a zero BEV: the BEV tokens are the
+            embedding's bias and position alone and carry no information,
+            with the same parameters and cost (the control that isolates
+            the BEV's effect). Defaults to False.
+        history_cache (bool): Reuse the previous keyframe's state in
+            scene-ordered evaluation (see above). Defaults to True.
         min_depth (float): Depth of disparity 1, metres. Defaults to 0.1.
         max_depth (float): Depth of disparity 0, metres. Defaults to 80.0.
         init_depth (float, optional): Depth the untrained head predicts
             (sets ``depth_head.disp_init``). Defaults to None (sigmoid 0.5,
             about 2 * min_depth).
+        focal_scale (float, optional): Reference focal length (pixels) of
+            focal-normalised depth; SurroundDepth uses 500 at 352x640.
+            Defaults to None (the network predicts metric depth).
+        det_head (dict, optional): 3D detection head on the encoder's BEV,
+            e.g. mmdet3d's ``CenterHead`` (joint detection); its
+            ``in_channels`` and BEV grid (``train_cfg`` and ``bbox_coder``
+            ``grid_size``, ``voxel_size``, ``point_cloud_range`` /
+            ``pc_range``) are filled in from the encoder, and given ones
+            must agree with it (see ``dense_heads/bev_det.py``).
+            Defaults to None (depth only: nothing changes).
+        det_loss_weight (float): Factor of every ``loss_det_*`` term.
+            Defaults to 1.0.
+        train_depth (bool): Compute the depth losses; False with a
+            ``det_head`` trains detection alone (the control of joint
+            training). Defaults to True.
         data_preprocessor (dict, optional): Data preprocessor config.
         init_cfg (dict or list[dict], optional): Initialization config.
     """
@@ -106,11 +174,19 @@ class BEVScope(Base3DDetector):
                  bev_encoder: OptConfigType = None,
                  pose_loss: OptConfigType = None,
                  depth_cons_loss: OptConfigType = None,
-                 sources: Sequence[str] = ('temporal', ),
+                 sources: Sequence[str] = ('temporal', 'spatial'),
+                 spatial_mode: Optional[str] = 'separate',
+                 spatial_weight: float = 0.06,
                  temporal_bev: bool = True,
+                 zero_bev: bool = False,
+                 history_cache: bool = True,
                  min_depth: float = 0.1,
                  max_depth: float = 80.0,
                  init_depth: Optional[float] = None,
+                 focal_scale: Optional[float] = None,
+                 det_head: OptConfigType = None,
+                 det_loss_weight: float = 1.0,
+                 train_depth: bool = True,
                  data_preprocessor: OptConfigType = None,
                  init_cfg: OptMultiConfig = None) -> None:
         super().__init__(
@@ -121,7 +197,14 @@ class BEVScope(Base3DDetector):
                              f'of {SOURCES}, got {tuple(sources)}')
         self.cam_names = list(cam_names)
         self.sources = tuple(sources)
+        self.spatial_mode = spatial_mode
+        self.spatial_weight = spatial_weight
+        self._check_signal_options(focal_scale)
+        self.focal_scale = focal_scale
         self.temporal_bev = temporal_bev
+        self.zero_bev = zero_bev
+        self.history_cache = history_cache
+        self._cache: Dict[Tuple[str, int], dict] = {}
         self.min_depth = min_depth
         self.max_depth = max_depth
         self.backbone = MODELS.build(backbone)
@@ -146,9 +229,13 @@ class BEVScope(Base3DDetector):
                 depth_to_disp(torch.tensor(init_depth), min_depth, max_depth))
         if bev_encoder is not None:
             self.bev_encoder = MODELS.build(bev_encoder)
+            self._check_encoder_fits(stage_channels)
             head.update(
                 bev_channels=self.bev_encoder.out_channels,
-                bev_shape=(self.bev_encoder.bev_h, self.bev_encoder.bev_w))
+                bev_shape=self.bev_encoder.bev_shape)
+        elif zero_bev:
+            raise ValueError('BEVScope: zero_bev=True zeroes the BEV of a '
+                             'bev_encoder; none is given')
         if depth_head.get('use_bev', head['use_bev']) != head['use_bev']:
             raise ValueError('BEVScope: depth_head.use_bev must match whether '
                              'a bev_encoder is given (set bev_encoder=None '
@@ -156,14 +243,55 @@ class BEVScope(Base3DDetector):
         self.depth_head = MODELS.build(dict(head, **depth_head))
         self.pose_net = MODELS.build(pose_net)
         self.photometric_loss = MODELS.build(photometric_loss)
+        if (isinstance(self.photometric_loss, AdaptivePhotometricLoss)
+                and not {'temporal', 'spatio_temporal'} & set(sources)):
+            raise ValueError(f'BEVScope: AdaptivePhotometricLoss weighs by '
+                             f"the SSIM of the same camera's adjacent frames "
+                             f'(Eq. 7); sources={self.sources} have none')
+        self.spatial_loss = None
+        if spatial_mode == 'separate':
+            # SurroundDepth's spatial loss: the plain error of the main loss
+            self.spatial_loss = PhotometricLoss(
+                alpha=self.photometric_loss.alpha,
+                automask=False,
+                loss_weight=spatial_weight)
         self.smooth_loss = MODELS.build(smooth_loss)
         self.pose_loss = None if pose_loss is None else MODELS.build(pose_loss)
         self.depth_cons_loss = None if depth_cons_loss is None else \
             MODELS.build(depth_cons_loss)
+        self._build_det_head(det_head, det_loss_weight, train_depth)
 
     # ------------------------------------------------------------------
     # features
     # ------------------------------------------------------------------
+    def _check_encoder_fits(self, stage_channels: List[int]) -> None:
+        """Raise unless the neck's outputs are what the encoder takes."""
+        enc = self.bev_encoder
+        if not isinstance(enc, BaseBEVEncoder):
+            raise TypeError(f'BEVScope: bev_encoder must be a BaseBEVEncoder '
+                            f'(the contract of models/bev_encoders/base.py), '
+                            f'got {type(enc).__name__}')
+        name = type(enc).__name__
+        if self.img_neck is None:
+            given, what = list(stage_channels), 'the backbone stages'
+        else:
+            neck = self.img_neck
+            num = getattr(neck, 'num_outs', None)
+            channels = getattr(neck, 'out_channels', None)
+            if num is None or channels is None:
+                raise TypeError(f'BEVScope: img_neck '
+                                f'{type(neck).__name__} must state num_outs '
+                                f'and out_channels (as mmdet.FPN)')
+            given, what = [channels] * num, 'img_neck'
+        if len(given) != enc.num_levels:
+            raise ValueError(f'BEVScope: {what} give {len(given)} feature '
+                             f'levels (img_neck.num_outs), {name} takes '
+                             f'num_levels={enc.num_levels}')
+        if any(c != enc.in_channels for c in given):
+            raise ValueError(f'BEVScope: {what} give {given} channels '
+                             f'(img_neck.out_channels), {name} takes '
+                             f'in_channels={enc.in_channels}')
+
     def _backbone_channels(self) -> Tuple[int, List[int]]:
         """Channels of the stem and of each stage of the ResNet backbone."""
         bb = self.backbone
@@ -222,62 +350,179 @@ class BEVScope(Base3DDetector):
             img_feats=[f.view(b, n, *f.shape[1:]) for f in feats],
             mlvl_feats=[f.view(b, n, *f.shape[1:]) for f in mlvl])
 
-    def _prev_bev(self, inputs: dict, prev: int) -> Tuple[Tensor, Tensor]:
-        """BEV of frame t-1 (no gradient) and the current->previous motion.
+    def _history_state(self, inputs: dict, index: int) -> Dict[str, Tensor]:
+        """State of the history frame, without gradient, in eval mode.
 
-        The previous "LiDAR" frame is the keyframe's LiDAR mounting placed
-        at the ego pose of camera 0's t-1 frame.
+        The history "LiDAR" frame is the keyframe's LiDAR mounting placed
+        at the ego pose of camera 0's history frame. Backbone, neck and
+        encoder run in eval mode (no dropout, BatchNorm statistics neither
+        used from the batch nor updated), their flags restored after.
 
         Args:
             inputs (dict): Preprocessed inputs (see class docstring).
-            prev (int): Index of frame -1 on the T axis.
+            index (int): Index of the history frame on the T axis.
 
         Returns:
-            tuple[Tensor, Tensor]: ``prev_bev`` (B, C, Hb, Wb) and
-            ``curr2prev`` (B, 4, 4).
+            dict[str, Tensor]: ``state`` (B, C_s, Hb, Wb) and
+            ``lidar2global`` (B, 4, 4) of the history frame.
         """
         lidar2ego = inputs['lidar2ego']
-        curr2global = inputs['lidar_ego2global'] @ lidar2ego
-        prev2global = inputs['ego2global'][:, 0, prev] @ lidar2ego
-        cam2global = inputs['ego2global'][:, :, prev] @ \
-            inputs['cam2ego'][:, :, prev]
-        lidar2img = inputs['cam2img'][:, :, prev] @ inverse(cam2global) @ \
+        prev2global = inputs['ego2global'][:, 0, index] @ lidar2ego
+        cam2global = inputs['ego2global'][:, :, index] @ \
+            inputs['cam2ego'][:, :, index]
+        lidar2img = inputs['cam2img'][:, :, index] @ inverse(cam2global) @ \
             prev2global[:, None]
-        with torch.no_grad():
-            feats = self.extract_feat(inputs['imgs'][:, :, prev])
-            prev_bev = self.bev_encoder(feats['mlvl_feats'], lidar2img,
-                                        tuple(inputs['imgs'].shape[-2:]))
-        return prev_bev, inverse(prev2global) @ curr2global
+        with torch.no_grad(), eval_mode(self.backbone, self.img_neck,
+                                        self.bev_encoder):
+            feats = self.extract_feat(inputs['imgs'][:, :, index])
+            out = self.bev_encoder(feats['mlvl_feats'], lidar2img,
+                                   tuple(inputs['imgs'].shape[-2:]))
+        return dict(state=out['state'], lidar2global=prev2global)
 
-    def _predict_disp(self, inputs: dict,
-                      frame_ids: Sequence[int]) -> Dict[str, List[Tensor]]:
-        """Disparity of every camera of the target frame.
+    def _cache_keys(
+            self, data_samples: Optional[SampleList]
+    ) -> Optional[List[Tuple[str, int]]]:
+        """``(scene_token, frame_idx)`` of each sample, where the cache may
+        be used (evaluation, ``history_cache``, the previous keyframe as
+        history, both keys known); else None."""
+        if (self.training or not self.history_cache or not data_samples
+                or self._history_name(data_samples) != 'prev_keyframe'):
+            return None
+        metas = [ds.metainfo for ds in data_samples]
+        if not all('scene_token' in m and 'frame_idx' in m for m in metas):
+            return None
+        return [(m['scene_token'], int(m['frame_idx'])) for m in metas]
+
+    def _history(self, inputs: dict, index: int,
+                 data_samples: Optional[SampleList]) -> Dict[str, Tensor]:
+        """History state and ``curr2prev`` of a batch, cached or computed.
 
         Args:
             inputs (dict): Preprocessed inputs.
-            frame_ids (Sequence[int]): Frame id of each index of the T axis.
+            index (int): Index of the history frame on the T axis.
+            data_samples (list[Det3DDataSample], optional): Give the scene
+                and frame index for the test-time cache.
 
         Returns:
-            dict: ``disp``, list over scales of (B, N, 1, H_s, W_s).
+            dict[str, Tensor]: ``history`` (B, C_s, Hb, Wb) and
+            ``curr2prev`` (B, 4, 4), current LiDAR frame -> the history's.
         """
-        imgs = inputs['imgs']
-        feats = self.extract_feat(imgs[:, :, 0])
-        bev = None
-        if self.bev_encoder is not None:
-            prev_bev = curr2prev = None
-            if self.temporal_bev and -1 in frame_ids:
-                prev_bev, curr2prev = self._prev_bev(inputs,
-                                                     frame_ids.index(-1))
-            bev = self.bev_encoder(feats['mlvl_feats'], inputs['lidar2img'],
-                                   tuple(imgs.shape[-2:]), prev_bev, curr2prev)
-        return self.depth_head(feats['img_feats'], bev)
+        batch = inputs['imgs'].shape[0]
+        keys = self._cache_keys(data_samples)
+        hits = [None] * batch
+        if keys is not None:
+            hits = [self._cache.get((scene, idx - 1)) for scene, idx in keys]
+        miss = [b for b, hit in enumerate(hits) if hit is None]
+        states, prev2global = [None] * batch, [None] * batch
+        if miss:
+            sub = inputs if len(miss) == batch else {
+                k: v[miss]
+                for k, v in inputs.items() if isinstance(v, Tensor)
+            }
+            out = self._history_state(sub, index)
+            for j, b in enumerate(miss):
+                states[b] = out['state'][j]
+                prev2global[b] = out['lidar2global'][j]
+        for b, hit in enumerate(hits):
+            if hit is not None:
+                states[b], prev2global[b] = hit['state'], hit['lidar2global']
+        curr2global = inputs['lidar_ego2global'] @ inputs['lidar2ego']
+        return dict(
+            history=torch.stack(states),
+            curr2prev=inverse(torch.stack(prev2global)) @ curr2global)
+
+    def extract_bev(
+            self,
+            inputs: dict,
+            feats: Dict[str, List[Tensor]],
+            frame_ids: Sequence[int],
+            data_samples: Optional[SampleList] = None) -> Optional[Tensor]:
+        """BEV feature of the target frame (None without encoder).
+
+        Args:
+            inputs (dict): Preprocessed inputs.
+            feats (dict): :meth:`extract_feat` of the target frame.
+            frame_ids (Sequence[int]): Frame ids of the photometric frames;
+                an index of T beyond them is the history frame.
+            data_samples (list[Det3DDataSample], optional): For the
+                test-time history cache. Defaults to None.
+
+        Returns:
+            Tensor or None: (B, C, Hb, Wb) in the keyframe's LiDAR frame
+            (see :class:`BaseBEVEncoder`).
+        """
+        encoder = self.bev_encoder
+        if encoder is None:
+            return None
+        history = curr2prev = None
+        index = len(frame_ids)
+        if (encoder.uses_history and self.temporal_bev
+                and inputs['imgs'].shape[2] > index):
+            hist = self._history(inputs, index, data_samples)
+            history, curr2prev = hist['history'], hist['curr2prev']
+        out = encoder(feats['mlvl_feats'], inputs['lidar2img'],
+                      tuple(inputs['imgs'].shape[-2:]), history, curr2prev)
+        keys = self._cache_keys(data_samples)
+        if keys is not None and out['state'] is not None:
+            curr2global = inputs['lidar_ego2global'] @ inputs['lidar2ego']
+            self._cache = {}
+            for b, key in enumerate(keys):
+                self._cache[key] = dict(
+                    state=out['state'][b].detach(),
+                    lidar2global=curr2global[b])
+        return out['bev']
+
+    def _predict_disp(
+            self,
+            inputs: dict,
+            frame_ids: Sequence[int],
+            data_samples: Optional[SampleList] = None) -> Dict[str, list]:
+        """Disparity of every camera of the target frame, and the BEV.
+
+        Args:
+            inputs (dict): Preprocessed inputs.
+            frame_ids (Sequence[int]): Frame ids of the photometric frames
+                (:meth:`_frame_ids`).
+            data_samples (list[Det3DDataSample], optional): For the
+                test-time history cache. Defaults to None.
+
+        Returns:
+            dict: ``disp``, list over scales of (B, N, 1, H_s, W_s), and
+            ``bev`` the encoder's BEV feature (B, C, Hb, Wb) or None (for a
+            detection head; not zeroed by ``zero_bev``).
+        """
+        feats = self.extract_feat(inputs['imgs'][:, :, 0])
+        bev = self.extract_bev(inputs, feats, frame_ids, data_samples)
+        head_bev = bev * 0 if self.zero_bev else bev
+        out = self.depth_head(feats['img_feats'], head_bev)
+        out['bev'] = bev
+        return out
+
+    def train(self, mode: bool = True) -> 'BEVScope':
+        """Set the mode; forget the test-time history cache."""
+        self._cache = {}
+        return super().train(mode)
 
     # ------------------------------------------------------------------
     # input checks
     # ------------------------------------------------------------------
+    @staticmethod
+    def _history_name(data_samples: Optional[SampleList]) -> Optional[str]:
+        """The history frame named at the end of ``frame_ids``, or None."""
+        if not data_samples:
+            return None
+        ids = list(data_samples[0].metainfo.get('frame_ids', [0]))
+        return ids[-1] if ids and isinstance(ids[-1], str) else None
+
     def _frame_ids(self, inputs: dict,
                    data_samples: Optional[SampleList]) -> List[int]:
-        """Check the batch against the config; return its frame ids."""
+        """Check the batch against the config; return its frame ids.
+
+        Returns:
+            list[int]: The photometric frames' ids (target first); a
+            history frame named at the end of ``frame_ids`` is left out
+            (it is the last index of T).
+        """
         imgs = inputs.get('imgs')
         if imgs is None or imgs.dim() != 6:
             shape = None if imgs is None else tuple(imgs.shape)
@@ -303,18 +548,67 @@ class BEVScope(Base3DDetector):
                 raise ValueError(f'BEVScope: sample {meta.get("token")} has '
                                  f'cameras {names}, the model is configured '
                                  f'for {self.cam_names}')
-            ids = [int(f) for f in meta.get('frame_ids', [0])]
-            if ids != [int(f) for f in metas[0].get('frame_ids', [0])]:
+            given = list(meta.get('frame_ids', [0]))
+            if given != list(metas[0].get('frame_ids', [0])):
                 raise ValueError('BEVScope: samples of one batch have '
                                  'different frame_ids')
-        if len(ids) != t or ids[0] != 0:
-            raise ValueError(f'BEVScope: frame_ids {ids} must start with the '
-                             f'target 0 and match the {t} frames of imgs')
+        history = self._history_name(data_samples)
+        ids = [int(f) for f in given[:len(given) - (history is not None)]]
+        if len(ids) + (history is not None) != t or not ids or ids[0] != 0:
+            raise ValueError(f'BEVScope: frame_ids {given} must start with '
+                             f'the target 0 and match the {t} frames of '
+                             f'imgs (a history frame last)')
         return ids
 
     # ------------------------------------------------------------------
     # losses
     # ------------------------------------------------------------------
+    def _check_signal_options(self, focal_scale: Optional[float]) -> None:
+        """Refuse a spatial mode or focal option the model cannot use."""
+        cross = {'spatial', 'spatio_temporal'} & set(self.sources)
+        if self.spatial_mode is None and cross:
+            raise ValueError(f'BEVScope: sources={self.sources} have '
+                             f'cross-camera views; set spatial_mode to one '
+                             f'of {SPATIAL_MODES}')
+        if self.spatial_mode is not None:
+            if self.spatial_mode not in SPATIAL_MODES:
+                raise ValueError(f'BEVScope: spatial_mode must be one of '
+                                 f'{SPATIAL_MODES} or None, got '
+                                 f'{self.spatial_mode!r}')
+            if not cross:
+                raise ValueError(f'BEVScope: spatial_mode='
+                                 f'{self.spatial_mode!r} needs a spatial or '
+                                 f'spatio_temporal source, sources='
+                                 f'{self.sources}; set spatial_mode=None')
+        if self.spatial_mode == 'separate' and not self.spatial_weight > 0:
+            raise ValueError(f'BEVScope: spatial_weight must be > 0 with '
+                             f"spatial_mode='separate', got "
+                             f'{self.spatial_weight}')
+        if focal_scale is not None and not focal_scale > 0:
+            raise ValueError(f'BEVScope: focal_scale must be > 0 (pixels) or '
+                             f'None, got {focal_scale}')
+
+    def _to_depth(self, disp: Tensor, cam2img: Tensor) -> Tensor:
+        """Metric depth of the sigmoid disparity of every camera.
+
+        Args:
+            disp (Tensor): (B, N, 1, H, W) disparity in [0, 1].
+            cam2img (Tensor): (B, N, 4, 4) intrinsics of the target frame at
+                the network input.
+
+        Returns:
+            Tensor: (B, N, 1, H, W) depth in metres; times ``fx /
+            focal_scale`` with focal normalisation.
+        """
+        depth = disp_to_depth(disp, self.min_depth, self.max_depth).depth
+        if self.focal_scale is None:
+            return depth
+        return depth * self._focal_factor(cam2img)[..., None, None, None]
+
+    def _focal_factor(self, cam2img: Tensor) -> Tensor:
+        """``fx / focal_scale`` of every camera, (B, N)."""
+        return cam2img[..., 0, 0] / self.focal_scale
+
     def _neighbours(self, cam2ego: Tensor) -> List[List[int]]:
         """Ring neighbours of every camera, from the first sample's rig."""
         nbrs = [[] for _ in range(cam2ego.shape[0])]
@@ -336,17 +630,21 @@ class BEVScope(Base3DDetector):
 
         Returns:
             dict: ``img`` raw sources (B, N, S, 3, H, W), ``K`` (B, N, S, 4,
-            4), ``T`` (B, N, S, 4, 4) and ``identity`` the unwarped temporal
-            sources (B, N, S_t, 3, H, W) or None without temporal ones.
+            4), ``T`` (B, N, S, 4, 4), ``identity`` the unwarped temporal
+            sources (B, N, S_t, 3, H, W) or None without temporal ones, and
+            ``frames`` (list[int], S): the index in ``identity`` of each
+            source of the same camera, -1 for another camera's view (the
+            temporal sources come first).
         """
         raw, K = inputs['imgs_raw'], inputs['cam2img']
-        imgs, Ks, Ts = [], [], []
+        imgs, Ks, Ts, frames = [], [], [], []
         temporal = list(motions)
         if 'temporal' in self.sources:
-            for t in temporal:
+            for k, t in enumerate(temporal):
                 imgs.append(raw[:, :, t])
                 Ks.append(K[:, :, t])
                 Ts.append(motions[t])
+                frames.append(k)
         if {'spatial', 'spatio_temporal'} & set(self.sources):
             cam2global = inputs['ego2global'][:, :, 0] @ \
                 inputs['cam2ego'][:, :, 0]
@@ -361,11 +659,13 @@ class BEVScope(Base3DDetector):
                     imgs.append(raw[:, idx, 0])
                     Ks.append(K[:, idx, 0])
                     Ts.append(T_sp)
+                    frames.append(-1)
                 if 'spatio_temporal' in self.sources:
                     for t in temporal:
                         imgs.append(raw[:, idx, t])
                         Ks.append(K[:, idx, t])
                         Ts.append(motions[t][:, idx] @ T_sp)
+                        frames.append(-1)
         if not imgs:
             raise ValueError(f'BEVScope: no photometric source view for '
                              f'sources={self.sources} and frame_ids '
@@ -377,11 +677,24 @@ class BEVScope(Base3DDetector):
             img=torch.stack(imgs, 2),
             K=torch.stack(Ks, 2),
             T=torch.stack(Ts, 2),
-            identity=identity)
+            identity=identity,
+            frames=frames)
 
     def _photometric(self, inputs: dict, disps: List[Tensor],
-                     src: Dict[str, Tensor]) -> Tensor:
-        """Multi-scale photometric loss at input resolution."""
+                     src: Dict[str, Tensor]) -> Dict[str, Tensor]:
+        """Multi-scale photometric terms at input resolution.
+
+        Args:
+            inputs (dict): Preprocessed inputs.
+            disps (list[Tensor]): Disparity per scale, (B, N, 1, H_s, W_s).
+            src (dict): :meth:`_photo_sources`.
+
+        Returns:
+            dict[str, Tensor]: ``loss_photometric`` (the temporal minimum,
+            with ``spatial_mode='min'`` every source) and, with
+            ``spatial_mode='separate'`` and cross-camera sources,
+            ``loss_spatial``.
+        """
         raw = inputs['imgs_raw']
         b, n, s = src['img'].shape[:3]
         h, w = raw.shape[-2:]
@@ -391,22 +704,57 @@ class BEVScope(Base3DDetector):
             disp = F.interpolate(
                 disp.flatten(0, 1), (h, w),
                 mode='bilinear',
-                align_corners=False)
-            depth = disp_to_depth(disp, self.min_depth, self.max_depth).depth
-            depth = depth.view(b, n, 1, 1, h, w).expand(-1, -1, s, -1, -1, -1)
+                align_corners=False).view(b, n, 1, h, w)
+            depth = self._to_depth(disp, inputs['cam2img'][:, :, 0])
+            depth = depth.unsqueeze(2).expand(-1, -1, s, -1, -1, -1)
             out = warp(src['img'].flatten(0, 2), depth.flatten(0, 2),
                        K_tgt.flatten(0, 2), src['K'].flatten(0, 2),
                        src['T'].flatten(0, 2))
             warped.append(out['img'].view(b * n, s, 3, h, w))
             valid.append(out['valid'].view(b * n, s, 1, h, w))
+        target = raw[:, :, 0].flatten(0, 1)
         identity = src['identity']
-        kwargs = dict(
-            identity=None if identity is None else identity.flatten(0, 1),
-            valid=valid)
+        if identity is not None:
+            identity = identity.flatten(0, 1)
+        frames = src['frames']
+        if self.spatial_mode == 'separate':
+            # the same camera's sources come first: views, not copies
+            own = sum(f >= 0 for f in frames)
+            losses = {}
+            if own:
+                losses['loss_photometric'] = self._photometric_term(
+                    target, [x[:, :own] for x in warped],
+                    [v[:, :own] for v in valid], identity, frames[:own])
+            if own < s:
+                losses['loss_spatial'] = self.spatial_loss(
+                    target, [x[:, own:] for x in warped],
+                    [v[:, own:] for v in valid])
+            return losses
+        return dict(
+            loss_photometric=self._photometric_term(target, warped, valid,
+                                                    identity, frames))
+
+    def _photometric_term(self, target: Tensor, warped: List[Tensor],
+                          valid: List[Tensor], identity: Optional[Tensor],
+                          frames: List[int]) -> Tensor:
+        """One per-pixel minimum of ``photometric_loss``.
+
+        Args:
+            target (Tensor): (M, 3, H, W) raw targets, M = B * N.
+            warped (list[Tensor]): Per scale (M, S, 3, H, W).
+            valid (list[Tensor]): Per scale (M, S, 1, H, W) bool.
+            identity (Tensor, optional): (M, S_t, 3, H, W) raw adjacent
+                frames of the same camera.
+            frames (list[int]): The adjacent frame of each source, -1 for
+                another camera's view.
+
+        Returns:
+            Tensor: Scalar loss.
+        """
+        kwargs = dict(identity=identity, valid=valid)
         if isinstance(self.photometric_loss, AdaptivePhotometricLoss):
-            kwargs['sources_raw'] = src['img'].flatten(0, 1)
-        return self.photometric_loss(raw[:, :, 0].flatten(0, 1), warped,
-                                     **kwargs)
+            kwargs['source_frames'] = frames
+        return self.photometric_loss(target, warped, **kwargs)
 
     def _smoothness(self, raw: Tensor, disps: List[Tensor]) -> Tensor:
         """Edge-aware smoothness, scale s weighted by 1 / 2**s, mean."""
@@ -462,15 +810,22 @@ class BEVScope(Base3DDetector):
 
         Returns:
             dict[str, Tensor]: ``loss_photometric``, ``loss_smooth`` and,
-            when configured, ``loss_pose`` and ``loss_depth_cons``.
+            when configured, ``loss_spatial`` (``spatial_mode='separate'``),
+            ``loss_pose``, ``loss_depth_cons`` and the ``loss_det_*`` terms
+            of the detection head (alone with ``train_depth=False``).
         """
         frame_ids = self._frame_ids(inputs, data_samples)
+        if not self.train_depth:  # the detection-only control
+            feats = self.extract_feat(inputs['imgs'][:, :, 0])
+            bev = self.extract_bev(inputs, feats, frame_ids)
+            return self._guard_finite(self._det_losses(bev, data_samples))
         temporal = {'temporal', 'spatio_temporal'} & set(self.sources)
         if temporal and len(frame_ids) < 2:
             raise ValueError(f'BEVScope.loss: sources {self.sources} need an '
                              f'adjacent frame, the batch has frame_ids '
                              f'{frame_ids}')
-        disps = self._predict_disp(inputs, frame_ids)['disp']
+        pred = self._predict_disp(inputs, frame_ids)
+        disps = pred['disp']
         imgs, cam2ego = inputs['imgs'], inputs['cam2ego'][:, :, 0]
         motions = {
             t:
@@ -479,17 +834,25 @@ class BEVScope(Base3DDetector):
             for t in range(1, len(frame_ids)) if temporal
         }
         src = self._photo_sources(inputs, frame_ids, motions)
-        losses = dict(
-            loss_photometric=self._photometric(inputs, disps, src),
-            loss_smooth=self._smoothness(inputs['imgs_raw'][:, :, 0], disps))
+        losses = self._photometric(inputs, disps, src)
+        losses['loss_smooth'] = self._smoothness(inputs['imgs_raw'][:, :, 0],
+                                                 disps)
         if self.pose_loss is not None and motions:
             losses['loss_pose'] = torch.stack(
                 [self.pose_loss(m, cam2ego) for m in motions.values()]).mean()
         if self.depth_cons_loss is not None:
-            depth = disp_to_depth(disps[0], self.min_depth,
-                                  self.max_depth).depth
+            cam2img = inputs['cam2img'][:, :, 0]
+            cap = self.max_depth
+            if self.focal_scale is not None:
+                cap = cap * self._focal_factor(cam2img)
             losses['loss_depth_cons'] = self.depth_cons_loss(
-                depth, inputs['cam2img'][:, :, 0], cam2ego)
+                self._to_depth(disps[0], cam2img),
+                cam2img,
+                cam2ego,
+                ego2global=inputs['ego2global'][:, :, 0],
+                max_depth=cap)
+        if self.det_head is not None:
+            losses.update(self._det_losses(pred['bev'], data_samples))
         return self._guard_finite(losses)
 
     # ------------------------------------------------------------------
@@ -512,7 +875,7 @@ class BEVScope(Base3DDetector):
             (B, N, 1, H / 2**s, W / 2**s).
         """
         frame_ids = self._frame_ids(inputs, data_samples)
-        return self._predict_disp(inputs, frame_ids)
+        return self._predict_disp(inputs, frame_ids, data_samples)
 
     def predict(self, inputs: dict, data_samples: SampleList) -> SampleList:
         """Predict metric depth of every camera at input resolution.
@@ -523,13 +886,96 @@ class BEVScope(Base3DDetector):
 
         Returns:
             list[Det3DDataSample]: With ``pred_depth = PixelData(depth=
-            (N, H, W))`` in metres.
+            (N, H, W))`` in metres (times ``fx / focal_scale`` with focal
+            normalisation) and, with a detection head,
+            ``pred_instances_3d`` (``bboxes_3d``, ``scores_3d``,
+            ``labels_3d``) and an empty ``pred_instances`` (as mmdet3d's
+            ``NuScenesMetric`` reads them).
         """
-        disp = self._forward(inputs, data_samples)['disp'][0]
-        depth = disp_to_depth(disp, self.min_depth, self.max_depth).depth
+        out = self._forward(inputs, data_samples)
+        depth = self._to_depth(out['disp'][0], inputs['cam2img'][:, :, 0])
         for sample, d in zip(data_samples, depth):
             sample.pred_depth = PixelData(depth=d[:, 0])
+        if self.det_head is not None:
+            self._predict_det(out['bev'], data_samples)
         return data_samples
+
+    # ------------------------------------------------------------------
+    # joint detection
+    # ------------------------------------------------------------------
+    def _build_det_head(self, det_head: OptConfigType, weight: float,
+                        train_depth: bool) -> None:
+        """Build the detection head on the encoder's BEV grid."""
+        self.det_head = None
+        self.det_loss_weight = weight
+        self.train_depth = train_depth
+        if det_head is None:
+            if not train_depth:
+                raise ValueError('BEVScope: train_depth=False leaves nothing '
+                                 'to train without a det_head')
+            return
+        if self.bev_encoder is None:
+            raise ValueError('BEVScope: det_head reads the BEV feature; it '
+                             'needs a bev_encoder')
+        check_det_classes(det_head, SurroundDepthDataset.METAINFO['classes'])
+        enc = self.bev_encoder
+        self.det_head = MODELS.build(
+            fit_det_head(det_head, enc.out_channels, enc.bev_shape,
+                         enc.pc_range))
+
+    def init_weights(self) -> None:
+        """Initialise; give the detection heatmaps their focal-loss prior.
+
+        mmengine initialises a module's children that have
+        ``init_weights``; mmdet3d 1.4's ``CenterHead`` keeps its
+        ``SeparateHead`` s in a torch ``nn.ModuleList``, which has none, so
+        ``SeparateHead.init_weights`` never runs (mmdetection3d issue
+        #1554) and the heatmap logits start at p = 0.5 everywhere. Only
+        the prior of CenterNet is applied here: the last heatmap layer's
+        bias set to ``init_bias`` (-2.19, p = 0.1), not the Kaiming
+        fan-out init ``SeparateHead`` would also apply, which gives its
+        1-2 channel output layers logits of std ~6 (the untrained heatmap
+        loss: docs/detection.md).
+        """
+        super().init_weights()
+        if self.det_head is None:
+            return
+        for module in self.det_head.modules():
+            heatmap = getattr(module, 'heatmap', None)
+            if isinstance(heatmap, nn.Sequential) and hasattr(
+                    module, 'init_bias'):
+                nn.init.constant_(heatmap[-1].bias, module.init_bias)
+
+    def _det_losses(self, bev: Tensor,
+                    data_samples: SampleList) -> Dict[str, Tensor]:
+        """``loss_det_*`` of the boxes in ``gt_instances_3d``.
+
+        Args:
+            bev (Tensor): (B, C, Hb, Wb) BEV feature.
+            data_samples (list[Det3DDataSample]): With ``gt_instances_3d``
+                (``bboxes_3d`` LiDAR boxes with velocity, ``labels_3d``).
+
+        Returns:
+            dict[str, Tensor]: ``loss_det_heatmap``, ``loss_det_bbox`` (for
+            CenterHead), times ``det_loss_weight``.
+        """
+        for ds in data_samples:
+            gt = ds.get('gt_instances_3d', InstanceData())
+            if 'bboxes_3d' not in gt or 'labels_3d' not in gt:
+                raise ValueError(
+                    f'BEVScope: sample {ds.metainfo.get("token")} has no '
+                    f'gt_instances_3d boxes for the det_head; put '
+                    f'LoadAnnotations3D in the train pipeline')
+        return det_loss_terms(
+            self.det_head.loss([bev], data_samples), self.det_loss_weight)
+
+    def _predict_det(self, bev: Tensor, data_samples: SampleList) -> None:
+        """Set ``pred_instances_3d`` and ``pred_instances`` of each sample."""
+        for ds in data_samples:
+            if 'box_type_3d' not in ds.metainfo:
+                ds.set_metainfo(dict(box_type_3d=LiDARInstance3DBoxes))
+        self.add_pred_to_datasample(data_samples,
+                                    self.det_head.predict([bev], data_samples))
 
     # ------------------------------------------------------------------
     # checkpoints

@@ -22,14 +22,17 @@ GEOMETRY_KEYS = {
 class SurroundDepthDataPreprocessor(BaseDataPreprocessor):
     """Data preprocessor of BEVScope.
 
-    Takes the collated output of ``PackSurroundInputs`` (a list of B
-    ``(N, T, 3, H, W)`` tensors, or one stacked ``(B, N, T, 3, H, W)``
-    tensor) and returns ``dict(inputs=..., data_samples=...)`` whose inputs
-    are, on the model's device:
+    Takes the collated output of ``PackSurroundInputs`` (``imgs``: a list
+    of B ``(N, T, 3, H, W)`` tensors, or one stacked ``(B, N, T, 3, H, W)``
+    tensor; ``imgs_raw`` alike where the pipeline jitters colours) and
+    returns ``dict(inputs=..., data_samples=...)`` whose inputs are, on the
+    model's device:
 
     - ``imgs``: float (B, N, T, 3, H, W), ``(x - mean) / std`` (network
-      input)
-    - ``imgs_raw``: float (B, N, T, 3, H, W) in [0, 1] (photometric losses)
+      input, colour-jittered in training)
+    - ``imgs_raw``: float (B, N, T, 3, H, W) in [0, 1], the un-jittered
+      images when the batch has them, else ``imgs`` unnormalised
+      (photometric losses: warping, error, automasking, adaptive weights)
     - ``cam2img``, ``cam2ego``, ``ego2global``: float32 (B, N, T, 4, 4)
     - ``lidar2img``: (B, N, 4, 4); ``lidar2ego``, ``lidar_ego2global``:
       (B, 4, 4)
@@ -59,19 +62,19 @@ class SurroundDepthDataPreprocessor(BaseDataPreprocessor):
             torch.tensor(std, dtype=torch.float32).view(3, 1, 1), False)
 
     @staticmethod
-    def _stack_imgs(imgs) -> torch.Tensor:
+    def _stack_imgs(imgs, key: str = 'imgs') -> torch.Tensor:
         """(B, N, T, 3, H, W) from a list of B (N, T, 3, H, W) tensors."""
         if isinstance(imgs, torch.Tensor):
             batch = imgs
         else:
             shapes = {tuple(img.shape) for img in imgs}
             if len(shapes) != 1:
-                raise ValueError(f'the samples of a batch differ in image '
+                raise ValueError(f'the samples of a batch differ in {key} '
                                  f'shape {sorted(shapes)}; resize them to '
                                  f'one size in the pipeline')
             batch = torch.stack(list(imgs))
         if batch.dim() != 6 or batch.shape[3] != 3:
-            raise ValueError(f'imgs must be (B, N, T, 3, H, W), got '
+            raise ValueError(f'{key} must be (B, N, T, 3, H, W), got '
                              f'{tuple(batch.shape)}')
         return batch
 
@@ -111,8 +114,15 @@ class SurroundDepthDataPreprocessor(BaseDataPreprocessor):
         data = self.cast_data(data)
         data_samples = data['data_samples']
         batch = self._stack_imgs(data['inputs']['imgs']).float()
+        raw = batch
+        if data['inputs'].get('imgs_raw') is not None:
+            raw = self._stack_imgs(data['inputs']['imgs_raw'],
+                                   'imgs_raw').float()
+            if raw.shape != batch.shape:
+                raise ValueError(f'imgs_raw {tuple(raw.shape)} and imgs '
+                                 f'{tuple(batch.shape)} differ in shape')
         inputs = dict(
             imgs=(batch - self.mean) / self.std,
-            imgs_raw=batch / 255.0,
+            imgs_raw=raw / 255.0,
             **self._geometry(data_samples, batch))
         return dict(inputs=inputs, data_samples=data_samples)

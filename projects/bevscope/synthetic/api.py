@@ -1,4 +1,4 @@
-"""Read the dense depth and instance masks written beside the dataset."""
+"""Read the extras written beside the dataset; a perfect detector."""
 import json
 import os.path as osp
 from typing import Dict
@@ -91,3 +91,59 @@ def load_instance_table(dataroot: str) -> Dict[int, dict]:
                                 'written by the synthetic generator?')
     with open(path) as f:
         return {int(k): v for k, v in json.load(f).items()}
+
+
+def ground_truth_detections(nusc,
+                            split: str,
+                            min_lidar_pts: int = 1) -> Dict[str, dict]:
+    """The annotations of a split as a nuScenes detection submission.
+
+    A perfect detector, to check an evaluation pipeline end to end: the
+    devkit's detection evaluation of it gives mAP and NDS of 1 when every
+    class is present. Velocities are the devkit's ``box_velocity`` (0 for
+    an object annotated once), attributes the annotated ones.
+
+    Args:
+        nusc (NuScenes): the dataset tables.
+        split (str): a ``nuscenes.utils.splits`` split, e.g. 'mini_val'.
+        min_lidar_pts (int): leave out boxes with fewer LiDAR points (the
+            devkit drops such ground truth). Defaults to 1.
+
+    Returns:
+        dict: ``meta`` and ``results`` (sample token -> list of boxes), the
+        submission format of ``nuscenes.eval.detection``.
+    """
+    from nuscenes.eval.detection.utils import category_to_detection_name
+    from nuscenes.utils.splits import create_splits_scenes
+    scenes = set(create_splits_scenes()[split])
+    results = {}
+    for sample in nusc.sample:
+        if nusc.get('scene', sample['scene_token'])['name'] not in scenes:
+            continue
+        boxes = []
+        for token in sample['anns']:
+            ann = nusc.get('sample_annotation', token)
+            name = category_to_detection_name(ann['category_name'])
+            if name is None or ann['num_lidar_pts'] < min_lidar_pts:
+                continue
+            velocity = nusc.box_velocity(token)[:2]
+            attrs = ann['attribute_tokens']
+            boxes.append(
+                dict(
+                    sample_token=sample['token'],
+                    translation=list(ann['translation']),
+                    size=list(ann['size']),
+                    rotation=list(ann['rotation']),
+                    velocity=[float(v) if v == v else 0.0 for v in velocity],
+                    detection_name=name,
+                    detection_score=1.0,
+                    attribute_name=nusc.get('attribute', attrs[0])['name']
+                    if attrs else ''))
+        results[sample['token']] = boxes
+    meta = dict(
+        use_camera=True,
+        use_lidar=False,
+        use_radar=False,
+        use_map=False,
+        use_external=False)
+    return dict(meta=meta, results=results)

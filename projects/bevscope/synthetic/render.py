@@ -7,7 +7,9 @@ rays of a window (a pixel rectangle for a camera, a set of azimuth columns
 for the LiDAR) that can reach it, front to back, so a frame costs a few tens
 of milliseconds. Surfaces are textured procedurally in world (or
 object) coordinates by ``textures.py`` and shaded Lambertian under a fixed
-sun, so a point looks the same from every camera and frame. Rays that hit
+sun with cast shadows, so a static point looks the same from every camera
+and frame (the camera model of ``camera.py`` then makes the cameras
+differ). Rays that hit
 nothing within ``max_range`` see the sky: no depth.
 
 Depth is the camera z coordinate (as nuScenes' projected LiDAR depth).
@@ -417,8 +419,115 @@ def camera_windows(prims: Primitives, origin: np.ndarray,
     ]
 
 
-def shade(surf: Dict[str, np.ndarray], dirs: np.ndarray,
-          footprint: np.ndarray) -> np.ndarray:
+def _sun_basis() -> np.ndarray:
+    """(3, 3) rows: two unit vectors across the sun direction, then it."""
+    a = np.cross(SUN, [0.0, 0.0, 1.0])
+    a /= np.linalg.norm(a)
+    return np.stack([a, np.cross(SUN, a), SUN])
+
+
+def _box_blocks(origin: np.ndarray, d: np.ndarray, centre: np.ndarray,
+                half: np.ndarray, yaw: float) -> np.ndarray:
+    """Whether rays from many origins along one direction meet a box.
+
+    Args:
+        origin (np.ndarray): (M, 3) ray origins. d (np.ndarray): (3,) unit
+            direction. centre, half (np.ndarray): (3,). yaw (float).
+
+    Returns:
+        np.ndarray: (M,) bool, the box lies on the ray (t > 0).
+    """
+    rel = origin - centre
+    c, s = np.cos(yaw), np.sin(yaw)
+    o = (c * rel[:, 0] + s * rel[:, 1], c * rel[:, 1] - s * rel[:, 0], rel[:,
+                                                                           2])
+    dl = (c * d[0] + s * d[1], c * d[1] - s * d[0], d[2])
+    t_lo = np.zeros(len(origin))
+    t_hi = np.full(len(origin), np.inf)
+    for o_, d_, h_ in zip(o, dl, half):
+        if abs(d_) < 1e-12:
+            t_hi = np.where(np.abs(o_) <= h_, t_hi, -np.inf)
+            continue
+        ta, tb = (-h_ - o_) / d_, (h_ - o_) / d_
+        t_lo = np.maximum(t_lo, np.minimum(ta, tb))
+        t_hi = np.minimum(t_hi, np.maximum(ta, tb))
+    return t_lo <= t_hi
+
+
+def _cylinder_blocks(origin: np.ndarray, d: np.ndarray, centre: np.ndarray,
+                     z: np.ndarray, radius: float) -> np.ndarray:
+    """Whether rays from many origins along one upward direction meet a
+    vertical capped cylinder (see :func:`_box_blocks`)."""
+    ox, oy = origin[:, 0] - centre[0], origin[:, 1] - centre[1]
+    a = d[0] * d[0] + d[1] * d[1]
+    b = 2.0 * (ox * d[0] + oy * d[1])
+    c = ox * ox + oy * oy - radius * radius
+    disc = b * b - 4.0 * a * c
+    root = np.sqrt(np.maximum(disc, 0.0))
+    t1, t2 = (-b - root) / (2.0 * a), (-b + root) / (2.0 * a)
+    tz0 = (z[0] - origin[:, 2]) / d[2]
+    tz1 = (z[1] - origin[:, 2]) / d[2]
+    t_in = np.maximum(np.maximum(t1, tz0), 0.0)
+    t_out = np.minimum(t2, tz1)
+    return (disc >= 0) & (t_in <= t_out)
+
+
+def sun_visibility(prims: Primitives, points: np.ndarray,
+                   normals: np.ndarray) -> np.ndarray:
+    """Which surface points the sun reaches (cast shadows).
+
+    A point is lit when it faces the sun and the ray from it towards
+    :data:`SUN` meets no box or cylinder (the kerbs cast no shadow). Only
+    primitives whose outline, seen from the sun, covers the point and
+    which lie above it along the ray are tested.
+
+    Args:
+        prims (Primitives): the scene.
+        points (np.ndarray): (M, 3) global surface points.
+        normals (np.ndarray): (M, 3) their unit normals.
+
+    Returns:
+        np.ndarray: (M,) bool, True where the sun shines on the point.
+    """
+    lit = np.einsum('mj,j->m', normals, SUN) > 0
+    idx = np.nonzero(lit)[0]
+    if not len(idx):
+        return lit
+    origin = points[idx] + 1e-3 * normals[idx]
+    basis = _sun_basis()
+    proj = np.einsum('mj,ij->mi', origin, basis)
+    order = np.argsort(proj[:, 0], kind='stable')
+    q0 = proj[order, 0]
+    corners = np.einsum('knj,ij->kni', primitive_corners(prims), basis)
+    lo, hi = corners.min(1), corners.max(1)
+    start = np.searchsorted(q0, lo[:, 0], side='left')
+    stop = np.searchsorted(q0, hi[:, 0], side='right')
+    shadow = np.zeros(len(idx), bool)
+    nb = prims.num_boxes
+    for k in np.nonzero(stop > start)[0]:
+        cand = order[start[k]:stop[k]]
+        p = proj[cand]
+        cand = cand[(p[:, 1] >= lo[k, 1]) & (p[:, 1] <= hi[k, 1]) &
+                    (p[:, 2] <= hi[k, 2])]
+        cand = cand[~shadow[cand]]
+        if not len(cand):
+            continue
+        if k < nb:
+            hit = _box_blocks(origin[cand], SUN, prims.box_centre[k],
+                              prims.box_half[k], prims.box_yaw[k])
+        else:
+            j = k - nb
+            hit = _cylinder_blocks(origin[cand], SUN, prims.cyl_centre[j],
+                                   prims.cyl_z[j], prims.cyl_radius[j])
+        shadow[cand[hit]] = True
+    lit[idx[shadow]] = False
+    return lit
+
+
+def shade(surf: Dict[str, np.ndarray],
+          dirs: np.ndarray,
+          footprint: np.ndarray,
+          lit: Optional[np.ndarray] = None) -> np.ndarray:
     """Lambertian colour of surface points under the fixed sun.
 
     Args:
@@ -426,6 +535,8 @@ def shade(surf: Dict[str, np.ndarray], dirs: np.ndarray,
         dirs (np.ndarray): (M, 3) ray directions.
         footprint (np.ndarray): (M,) metres per pixel at the point, for
             texture filtering.
+        lit (np.ndarray, optional): (M,) bool, the sun reaches the point
+            (:func:`sun_visibility`); None: no shadows.
 
     Returns:
         np.ndarray: (M, 3) RGB in [0, 1].
@@ -434,8 +545,10 @@ def shade(surf: Dict[str, np.ndarray], dirs: np.ndarray,
     cos_view = np.abs(np.sum(unit * surf['normal'], 1))
     fp = footprint / np.maximum(cos_view, 0.2)
     base = albedo(surf, fp)
-    light = AMBIENT + (1 - AMBIENT) * np.maximum(
-        np.einsum('mj,j->m', surf['normal'], SUN), 0.0)
+    direct = np.maximum(np.einsum('mj,j->m', surf['normal'], SUN), 0.0)
+    if lit is not None:
+        direct = direct * lit
+    light = AMBIENT + (1 - AMBIENT) * direct
     return base * light[:, None]
 
 
@@ -444,7 +557,8 @@ def render_camera(prims: Primitives,
                   cam2img: np.ndarray,
                   height: int,
                   width: int,
-                  own_counts: bool = False) -> Dict[str, np.ndarray]:
+                  own_counts: bool = False,
+                  shadows: bool = True) -> Dict[str, np.ndarray]:
     """Render one camera image with its dense depth and instance ids.
 
     Args:
@@ -454,11 +568,14 @@ def render_camera(prims: Primitives,
         height, width (int): image size.
         own_counts (bool): also count, per instance, the pixels it would
             cover without occlusion (for the visibility attribute).
+        shadows (bool): cast shadows from the sun. Defaults to True.
 
     Returns:
-        dict: ``rgb`` (H, W, 3) uint8, ``depth`` (H, W) float32 metres (0:
-        sky), ``instance`` (H, W) int64 (0: not an actor), and if asked
-        ``own`` dict instance -> unoccluded pixel count.
+        dict: ``rgb`` (H, W, 3) uint8, ``radiance`` (H, W, 3) float32
+        (the same before quantisation, for a camera model), ``depth``
+        (H, W) float32 metres (0: sky), ``instance`` (H, W) int64 (0: not
+        an actor), and if asked ``own`` dict instance -> unoccluded pixel
+        count.
     """
     rot, origin = world_from_cam[:3, :3], world_from_cam[:3, 3]
     v, u = np.mgrid[0:height, 0:width].astype(np.float64)
@@ -481,12 +598,15 @@ def render_camera(prims: Primitives,
         for k, val in hits.items()
     })
     focal = 0.5 * (cam2img[0, 0] + cam2img[1, 1])
-    colour = shade(surf, d, t.ravel()[flat] / focal)
+    lit = sun_visibility(prims, surf['point'],
+                         surf['normal']) if shadows else None
+    colour = shade(surf, d, t.ravel()[flat] / focal, lit)
     rgb.reshape(-1, 3)[flat] = colour
     instance = np.zeros(height * width, np.int64)
     instance[flat] = surf['instance']
     out = dict(
         rgb=np.round(np.clip(rgb, 0, 1) * 255).astype(np.uint8),
+        radiance=rgb.astype(np.float32),
         depth=np.where(hit, t, 0.0).astype(np.float32),
         instance=instance.reshape(height, width))
     if own_counts:

@@ -11,9 +11,9 @@ from typing import Dict, Optional, Sequence, Union
 
 import numpy as np
 
-from .world import (BLOCK_PITCH, LANE_WIDTH, MAT_BLOCK, MAT_BUILDING,
-                    MAT_CAR_BODY, MAT_CAR_CABIN, MAT_PEDESTRIAN, MAT_POLE,
-                    MAT_ROAD, ROAD_HALF_WIDTH)
+from .world import (BLOCK_PITCH, LANE_WIDTH, MAT_BARRIER, MAT_BLOCK,
+                    MAT_BUILDING, MAT_CAR_BODY, MAT_CAR_CABIN, MAT_CONE,
+                    MAT_PEDESTRIAN, MAT_POLE, MAT_ROAD, ROAD_HALF_WIDTH)
 
 _MASK = 511
 _TABLE = np.random.default_rng(20180801).random((_MASK + 1, _MASK + 1))
@@ -195,6 +195,28 @@ def _pedestrian(surf: Dict[str, np.ndarray], fp: np.ndarray) -> np.ndarray:
     return colour * (1 + noise)[:, None]
 
 
+def _cone(surf: Dict[str, np.ndarray], fp: np.ndarray) -> np.ndarray:
+    """Orange traffic cone with a white reflective band, black base."""
+    height = surf['height']
+    band = stripes(height - 0.45, None, 0.16, fp)
+    colour = (1 - band)[:, None] * np.array([0.95, 0.40, 0.08]) + \
+        band[:, None] * np.array([0.92, 0.92, 0.90])
+    colour = np.where((height < 0.05)[:, None], 0.08, colour)
+    noise = fbm(surf['uv'], surf['seed'], (4.0, 16.0), (0.1, 0.08), fp)
+    return colour * (1 + noise)[:, None]
+
+
+def _barrier(surf: Dict[str, np.ndarray], fp: np.ndarray) -> np.ndarray:
+    """Red and white striped plastic, or grey concrete, by seed."""
+    uv, seed = surf['uv'], surf['seed']
+    stripe = stripes(uv[:, 0] + uv[:, 1], 0.8, 0.4, fp)
+    plastic = (1 - stripe)[:, None] * np.array([0.8, 0.12, 0.1]) + \
+        stripe[:, None] * np.array([0.9, 0.9, 0.88])
+    concrete = (0.62 + fbm(uv, seed, (1.0, 4.0, 16.0),
+                           (0.12, 0.1, 0.08), fp))[:, None] * np.ones(3)
+    return np.where((seed % 2 == 0)[:, None], plastic, concrete)
+
+
 def albedo(surf: Dict[str, np.ndarray], footprint: np.ndarray) -> np.ndarray:
     """Albedo of surface points by material.
 
@@ -228,6 +250,10 @@ def albedo(surf: Dict[str, np.ndarray], footprint: np.ndarray) -> np.ndarray:
         lambda s, f: _car(s, f, np.ones(len(f), bool)),
         MAT_PEDESTRIAN:
         _pedestrian,
+        MAT_CONE:
+        _cone,
+        MAT_BARRIER:
+        _barrier,
     }
     for material, fn in groups.items():
         sel = np.nonzero(mat == material)[0]

@@ -9,16 +9,24 @@ Layout of ``OUT`` (all paths relative to it)::
     depth_dense/<CAM>/<stem>.png     uint16, depth (camera z) * 256, 0 = sky
     instance_masks/<CAM>/<stem>.png  uint16, 0 = no actor, else an index
     instance_masks/instances.json    index -> instance token and facts
+    lidar_instances/LIDAR_TOP/<stem>.bin  uint16 per point of a keyframe
+                              sweep, the instance-mask index of the object
+                              the return hit (0: static scene)
+    camera_effects.json       the camera model: vignetting, noise and the
+                              RGB gain of every image
     synthetic.json            generator settings and encodings
 
-``<stem>`` is the image file name without ``.jpg``. Every file is written to a
-temporary sibling folder which is renamed to ``OUT`` only once complete.
+``<stem>`` is the file name without its extension. Every file is written to
+a temporary sibling folder ``.<OUT>.tmp-<pid>`` which is renamed to ``OUT``
+only once complete; a later run removes such folders of runs that were
+killed (their process is gone).
 """
 import functools
 import hashlib
 import json
 import os
 import os.path as osp
+import re
 import shutil
 from dataclasses import asdict, dataclass
 from multiprocessing import Pool
@@ -29,17 +37,20 @@ import numpy as np
 from mmengine.utils import track_parallel_progress, track_progress
 from nuscenes.utils.splits import mini_train, mini_val
 
-from .render import LIDAR_AZIMUTH_STEPS, render_camera, render_lidar, rotz
+from .camera import camera_gains, expose, vignette
+from .render import LIDAR_AZIMUTH_STEPS, render_camera, render_lidar
 from .sensors import (CAMERA_HZ, CAMERA_NAMES, CAMERAS, KEYFRAME_HZ, LIDAR,
                       LIDAR_HZ, LIDAR_NAME, camera_offset_us, image_size,
                       pose_matrix, scaled_intrinsic, yaw_quaternion)
-from .world import (ANNOTATION_RANGE, BLOCK_PITCH, CAR, MAP_SIZE,
-                    ROAD_HALF_WIDTH, SIDEWALK_WIDTH, World, build_world)
+from .world import (BLOCK_PITCH, MAP_SIZE, ROAD_HALF_WIDTH, SIDEWALK_WIDTH,
+                    World, annotated_keyframes, build_world)
 
 VERSION = 'v1.0-mini'
 DEPTH_SCALE = 256.0
 MARKER = 'synthetic.json'
 INSTANCE_TABLE = 'instance_masks/instances.json'
+CAMERA_TABLE = 'camera_effects.json'
+LIDAR_INSTANCES = 'lidar_instances'
 BASE_TIMESTAMP = 1533151000000000  # 2018-08-01 19:16:40 UTC, microseconds
 SCENE_SPACING_US = 3600 * 10**6
 LEAD_US = 100000  # the world's clock starts this long before the 1st sweep
@@ -91,12 +102,42 @@ class SyntheticConfig:
         seed (int): seed of everything random. Defaults to 0.
         lidar_azimuth_steps (int): LiDAR columns per sweep. Defaults to
             1084 (HDL-32E at 20 Hz).
+        clean (bool): the clean world: no shadows, every camera with unit
+            gain, no vignetting, no noise (the options below are then
+            ignored). Defaults to False.
+        shadows (bool): cast shadows from the sun. Defaults to True.
+        exposure_range (tuple[float, float]): range of the per-camera base
+            exposure gain, 0 < low <= high <= 4. Defaults to (0.8, 1.25)
+            (+-0.3 stops).
+        exposure_drift (float): amplitude of the per-frame auto-exposure
+            drift of the log gain, [0, 0.5]. Defaults to 0.03.
+        white_balance (float): largest |log| red and blue gain relative to
+            green, per camera, [0, 0.5]. Defaults to 0.05.
+        vignetting (float): light lost at the image corners, [0, 0.9].
+            Defaults to 0.25.
+        read_noise (float): std of the signal-independent noise (fraction
+            of full scale), [0, 0.1]. Defaults to 0.002.
+        shot_noise (float): std of the signal-dependent noise at full
+            scale (std = shot_noise * sqrt(signal)), [0, 0.1]. Defaults to
+            0.008.
     """
     scenes: int = 4
     seconds: float = 8.0
     scale: float = 0.2
     seed: int = 0
     lidar_azimuth_steps: int = LIDAR_AZIMUTH_STEPS
+    clean: bool = False
+    shadows: bool = True
+    exposure_range: Tuple[float, float] = (0.8, 1.25)
+    exposure_drift: float = 0.03
+    white_balance: float = 0.05
+    vignetting: float = 0.25
+    read_noise: float = 0.002
+    shot_noise: float = 0.008
+
+    def __post_init__(self) -> None:
+        # A tuple, so that the config stays hashable (it keys a cache).
+        object.__setattr__(self, 'exposure_range', tuple(self.exposure_range))
 
     def validate(self) -> None:
         """Raise ValueError naming the first nonsensical option."""
@@ -111,11 +152,27 @@ class SyntheticConfig:
         if self.lidar_azimuth_steps < 1:
             raise ValueError('lidar_azimuth_steps must be positive, got '
                              f'{self.lidar_azimuth_steps}')
+        gain = tuple(self.exposure_range)
+        if len(gain) != 2 or not 0.0 < gain[0] <= gain[1] <= 4.0:
+            raise ValueError('exposure_range must be (low, high) with 0 < '
+                             f'low <= high <= 4, got {self.exposure_range}')
+        for name, top in (('exposure_drift', 0.5), ('white_balance', 0.5),
+                          ('vignetting', 0.9), ('read_noise',
+                                                0.1), ('shot_noise', 0.1)):
+            value = getattr(self, name)
+            if not 0.0 <= value <= top:
+                raise ValueError(
+                    f'{name} must be in [0, {top:g}], got {value}')
 
     @property
     def num_keyframes(self) -> int:
         """int: keyframes per scene."""
         return max(2, int(round(self.seconds * KEYFRAME_HZ)))
+
+    @property
+    def camera_model(self) -> bool:
+        """bool: whether images go through the camera model."""
+        return not self.clean
 
 
 def scene_names(num: int) -> List[str]:
@@ -123,6 +180,19 @@ def scene_names(num: int) -> List[str]:
     num_val = 0 if num < 2 else (1 if num < 8 else 2)
     num_val = max(num_val, num - len(mini_train))
     return list(mini_train[:num - num_val]) + list(mini_val[:num_val])
+
+
+def traffic_profile(cfg: SyntheticConfig, scene: int) -> str:
+    """Traffic of a scene (see ``world.py``).
+
+    Val scenes are ``'mixed'``, so that the val split holds both dynamic
+    samples and samples with at most one fast mover whatever the number of
+    scenes; train scenes cycle through ``'busy'``, ``'quiet'`` (no fast
+    mover at all) and ``'mixed'``.
+    """
+    if scene_names(cfg.scenes)[scene] in mini_val:
+        return 'mixed'
+    return ('busy', 'quiet', 'mixed')[scene % 3]
 
 
 def _token(*parts) -> str:
@@ -188,10 +258,16 @@ def world_duration(cfg: SyntheticConfig) -> float:
     return (cfg.num_keyframes - 1) / KEYFRAME_HZ + 2 * LEAD_US * 1e-6
 
 
+def key_times(cfg: SyntheticConfig) -> np.ndarray:
+    """World times (s) of the keyframes of every scene, (K,)."""
+    return LEAD_US * 1e-6 + np.arange(cfg.num_keyframes) / KEYFRAME_HZ
+
+
 @functools.lru_cache(maxsize=4)
 def scene_world(cfg: SyntheticConfig, scene: int) -> World:
     """The world of scene ``scene`` (cached per process)."""
-    return build_world(cfg.seed, scene, world_duration(cfg))
+    return build_world(cfg.seed, scene, world_duration(cfg),
+                       traffic_profile(cfg, scene), key_times(cfg))
 
 
 def ego_pose_record(world: World, scene: int,
@@ -215,25 +291,6 @@ def _write_png(path: str, image: np.ndarray) -> None:
         raise OSError(f'could not write {path}')
 
 
-def _actor_points(world: World, t: float,
-                  points: np.ndarray) -> Dict[int, int]:
-    """Number of points (global, (P, 3)) in each actor's box at time t."""
-    counts = {}
-    for actor in world.actors:
-        w, length, h = actor.size
-        centre = actor.centre(t)
-        if np.min(np.abs(points[:, :2] - centre[:2]).max(1)) > length:
-            continue
-        local = np.einsum('pj,ji->pi', points - centre, rotz(actor.yaw))
-        # The road under the box (its bottom face) does not count.
-        in_x = np.abs(local[:, 0]) <= length / 2
-        in_y = np.abs(local[:, 1]) <= w / 2
-        in_z = (local[:, 2] <= h / 2) & (local[:, 2] > 1e-3 - h / 2)
-        inside = in_x & in_y & in_z
-        counts[actor.index] = int(inside.sum())
-    return counts
-
-
 def render_task(task: dict) -> dict:
     """Render and write the frames of one channel chunk of one scene.
 
@@ -246,7 +303,8 @@ def render_task(task: dict) -> dict:
     Returns:
         dict: ``scene``, ``channel`` and ``stats`` {timestamp: dict} for the
         keyframes: cameras ``own`` / ``visible`` pixels per actor index,
-        LiDAR ``points`` per actor index.
+        LiDAR ``points`` per actor index (the returns whose ray the
+        renderer ended on that actor).
     """
     cfg, scene, channel = task['cfg'], task['scene'], task['channel']
     root = task['root']
@@ -259,6 +317,7 @@ def render_task(task: dict) -> dict:
                              CAMERAS[channel]['rotation'])
         cam2img = np.array(scaled_intrinsic(channel, cfg.scale))
         width, height = image_size(cfg.scale)
+        falloff = vignette(height, width, cam2img, cfg.vignetting)
     for frame in task['frames']:
         t = world_time(scene, frame.timestamp)
         prims = world.primitives(t)
@@ -269,8 +328,16 @@ def render_task(task: dict) -> dict:
             out = render_lidar(prims, ego @ sensor, cfg.lidar_azimuth_steps)
             out['points'].tofile(path)
             if frame.is_key:
-                stats[frame.timestamp] = dict(
-                    points=_actor_points(world, t, out['points_global']))
+                ids, counts = np.unique(out['instance'], return_counts=True)
+                stats[frame.timestamp] = dict(points={
+                    int(i): int(c)
+                    for i, c in zip(ids, counts) if i > 0
+                })
+                inst = np.where(out['instance'] > 0,
+                                out['instance'] + task['offset'], 0)
+                ids_path = lidar_instance_path(root, frame.filename)
+                os.makedirs(osp.dirname(ids_path), exist_ok=True)
+                inst.astype(np.uint16).tofile(ids_path)
             continue
         out = render_camera(
             prims,
@@ -278,8 +345,20 @@ def render_task(task: dict) -> dict:
             cam2img,
             height,
             width,
-            own_counts=frame.is_key)
-        if not cv2.imwrite(path, out['rgb'][..., ::-1],
+            own_counts=frame.is_key,
+            shadows=cfg.shadows and not cfg.clean)
+        rgb = out['rgb']
+        if cfg.camera_model:
+            gains = camera_gains(cfg.seed, scene, channel, t,
+                                 cfg.exposure_range, cfg.exposure_drift,
+                                 cfg.white_balance)
+            rng = np.random.default_rng([
+                cfg.seed, scene,
+                CAMERA_NAMES.index(channel), frame.timestamp
+            ])
+            rgb = expose(out['radiance'], gains, falloff, cfg.read_noise,
+                         cfg.shot_noise, rng)
+        if not cv2.imwrite(path, rgb[..., ::-1],
                            [cv2.IMWRITE_JPEG_QUALITY, 95]):
             raise OSError(f'could not write {path}')
         _, stem = stem_of(frame.filename)
@@ -301,6 +380,39 @@ def render_task(task: dict) -> dict:
                     for i, c in zip(ids, counts) if i > 0
                 })
     return dict(scene=scene, channel=channel, stats=stats)
+
+
+def lidar_instance_path(root: str, filename: str) -> str:
+    """Path of the per-point instance ids of a LiDAR keyframe sweep."""
+    channel, stem = stem_of(filename)
+    return osp.join(root, LIDAR_INSTANCES, channel, stem + '.bin')
+
+
+def camera_table(cfg: SyntheticConfig) -> dict:
+    """The camera model of every image (the ``camera_effects.json``).
+
+    Returns:
+        dict: ``model`` (bool), ``vignetting``, ``read_noise``,
+        ``shot_noise`` and ``gains``: image file name -> [R, G, B] gain.
+    """
+    on = cfg.camera_model
+    table = dict(
+        model=on,
+        vignetting=cfg.vignetting if on else 0.0,
+        read_noise=cfg.read_noise if on else 0.0,
+        shot_noise=cfg.shot_noise if on else 0.0,
+        gains={})
+    for scene in range(cfg.scenes):
+        for channel, frames in timeline(cfg, scene).items():
+            if channel == LIDAR_NAME:
+                continue
+            for frame in frames:
+                gains = camera_gains(cfg.seed, scene, channel,
+                                     world_time(scene, frame.timestamp),
+                                     cfg.exposure_range, cfg.exposure_drift,
+                                     cfg.white_balance) if on else np.ones(3)
+                table['gains'][frame.filename] = [float(g) for g in gains]
+    return table
 
 
 def _visibility(own: int, visible: int) -> str:
@@ -435,19 +547,10 @@ def build_tables(cfg: SyntheticConfig, stats: Dict[Tuple[int, str], dict],
             for ch in CAMERA_NAMES
         }
         for actor in world.actors:
-            dist = np.linalg.norm(actor.position(key_t) - ego_xy, axis=1)
-            near = np.nonzero(dist <= ANNOTATION_RANGE)[0]
-            span = range(near[0], near[-1] +
-                         1) if len(near) else [int(np.argmin(dist))]
+            span = annotated_keyframes(actor, key_t, ego_xy).tolist()
             inst_token = _token(seed, scene, 'instance', actor.index)
-            category = 'vehicle.car' if actor.kind == CAR else \
-                'human.pedestrian.adult'
-            if actor.kind == CAR:
-                attribute = 'vehicle.moving' if actor.moving else \
-                    'vehicle.parked'
-            else:
-                attribute = 'pedestrian.moving' if actor.moving else \
-                    'pedestrian.standing'
+            category = actor.category
+            attribute = actor.attribute
             ann_tokens = [
                 _token(seed, scene, 'sample_annotation', actor.index, k)
                 for k in span
@@ -468,7 +571,8 @@ def build_tables(cfg: SyntheticConfig, stats: Dict[Tuple[int, str], dict],
                         sample_token=sample_tokens[k],
                         instance_token=inst_token,
                         visibility_token=_visibility(own, visible),
-                        attribute_tokens=[_token('attribute', attribute)],
+                        attribute_tokens=[_token('attribute', attribute)]
+                        if attribute else [],
                         translation=[float(v) for v in centre],
                         size=[float(v) for v in actor.size],
                         rotation=yaw_quaternion(actor.yaw),
@@ -489,6 +593,8 @@ def build_tables(cfg: SyntheticConfig, stats: Dict[Tuple[int, str], dict],
                 instance_token=inst_token,
                 scene_token=scene_token,
                 category=category,
+                detection_class=actor.cls,
+                attribute=attribute,
                 moving=actor.moving,
                 speed=float(np.linalg.norm(actor.velocity)))
         tables['scene'].append(
@@ -500,7 +606,8 @@ def build_tables(cfg: SyntheticConfig, stats: Dict[Tuple[int, str], dict],
                 last_sample_token=sample_tokens[-1],
                 name=name,
                 description=f'Synthetic street scene {scene} (seed {seed})'
-                ', ego with turns, parked and moving cars, pedestrians'))
+                f', {world.traffic} traffic, objects of the ten detection '
+                'classes'))
     tables['map'] = [
         dict(
             token=map_token,
@@ -547,6 +654,60 @@ def _check_output(out: str, overwrite: bool) -> None:
             '--overwrite')
 
 
+def _process_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists (on this machine)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_stale_temporaries(out: str) -> List[str]:
+    """Clean up after runs of :func:`generate` that were killed.
+
+    A run writes into ``.<name>.tmp-<pid>`` beside ``out`` and, while
+    replacing an old dataset, briefly keeps it as ``.<name>.old-<pid>``. A
+    folder of that name whose process ``pid`` is gone and that belongs to
+    this user is stale: a ``tmp`` one is removed; an ``old`` one is renamed
+    back to ``out`` if ``out`` is missing (the run died between the two
+    renames), else removed. Each action is printed.
+
+    Args:
+        out (str): the output folder of the run.
+
+    Returns:
+        list[str]: the stale folders found.
+    """
+    out = osp.abspath(out)
+    parent, base = osp.dirname(out), osp.basename(out)
+    if not osp.isdir(parent):
+        return []
+    pattern = re.compile(rf'^\.{re.escape(base)}\.(tmp|old)-(\d+)$')
+    found = []
+    for name in sorted(os.listdir(parent)):
+        match = pattern.match(name)
+        path = osp.join(parent, name)
+        if match is None or not osp.isdir(path) or osp.islink(path):
+            continue
+        pid = int(match.group(2))
+        if pid == os.getpid() or _process_alive(pid) or (os.stat(path).st_uid
+                                                         != os.getuid()):
+            continue
+        found.append(path)
+        if match.group(1) == 'old' and not osp.exists(out):
+            os.rename(path, out)
+            print(f'restored {out} from {path}, left by process {pid} '
+                  '(gone) while it replaced the dataset')
+        else:
+            shutil.rmtree(path)
+            print(f'removed stale temporary folder {path} of process {pid} '
+                  '(gone; it was killed before it finished)')
+    return found
+
+
 def generate(out: str,
              cfg: Optional[SyntheticConfig] = None,
              workers: int = 1,
@@ -571,6 +732,7 @@ def generate(out: str,
     if workers < 1:
         raise ValueError(f'workers must be positive, got {workers}')
     out = osp.abspath(out)
+    remove_stale_temporaries(out)
     _check_output(out, overwrite)
     parent = osp.dirname(out)
     os.makedirs(parent, exist_ok=True)
@@ -633,6 +795,8 @@ def _generate_into(root: str, cfg: SyntheticConfig, workers: int,
     os.makedirs(osp.join(root, 'instance_masks'), exist_ok=True)
     with open(osp.join(root, INSTANCE_TABLE), 'w') as f:
         json.dump(instances, f, indent=1, sort_keys=True)
+    with open(osp.join(root, CAMERA_TABLE), 'w') as f:
+        json.dump(camera_table(cfg), f, indent=0, sort_keys=True)
     write_map(osp.join(root, tables['map'][0]['filename']))
     meta = dict(
         generator='projects.bevscope.synthetic',
@@ -643,6 +807,13 @@ def _generate_into(root: str, cfg: SyntheticConfig, workers: int,
         '0 = no depth (sky)',
         instance_masks='uint16 PNG, 0 = no actor, else a key of '
         f'{INSTANCE_TABLE}',
-        scenes=scene_names(cfg.scenes))
+        lidar_instances='uint16 .bin, one per point of a keyframe LIDAR_TOP '
+        'sweep in file order, 0 = static scene, else a key of '
+        f'{INSTANCE_TABLE}',
+        camera_effects=f'{CAMERA_TABLE}: image = radiance * gains[file] * '
+        '(1 - vignetting * r^2) + noise, r = distance from the principal '
+        'point / half diagonal',
+        scenes=scene_names(cfg.scenes),
+        traffic=[traffic_profile(cfg, i) for i in range(cfg.scenes)])
     with open(osp.join(root, MARKER), 'w') as f:
         json.dump(meta, f, indent=1, sort_keys=True)

@@ -77,7 +77,7 @@ def test_output_shape(batch, num_cams):
     encoder = make_encoder()
     yaws = [2 * math.pi * k / num_cams for k in range(num_cams)]
     lidar2img = make_lidar2img(yaws).expand(batch, -1, -1, -1)
-    out = encoder(make_feats(batch, num_cams), lidar2img, IMG_SHAPE)
+    out = encoder(make_feats(batch, num_cams), lidar2img, IMG_SHAPE)['bev']
     assert out.shape == (batch, 16, 6, 8)
     assert torch.isfinite(out).all()
     assert encoder.out_channels == 16
@@ -162,8 +162,8 @@ def test_spatial_attention_is_local_to_cameras():
     for feat in changed_feats:
         feat[:, 1] = torch.randn_like(feat[:, 1])
     with torch.no_grad():
-        out = encoder(feats, lidar2img, IMG_SHAPE)
-        out_changed = encoder(changed_feats, lidar2img, IMG_SHAPE)
+        out = encoder(feats, lidar2img, IMG_SHAPE)['bev']
+        out_changed = encoder(changed_feats, lidar2img, IMG_SHAPE)['bev']
     changed = (out - out_changed).abs().amax(1).flatten(1) > 0
     points = pillar_points(10, 12, PC_RANGE, 2, torch.device('cpu'))
     valid = project_points(points.view(-1, 3), lidar2img, IMG_SHAPE)['valid']
@@ -180,8 +180,8 @@ def test_duplicated_camera_is_averaged_not_summed():
     twice = [torch.cat([f, f[:, :1]], 1) for f in feats]
     lidar2img_twice = torch.cat([lidar2img, lidar2img[:, :1]], 1)
     with torch.no_grad():
-        out = encoder(feats, lidar2img, IMG_SHAPE)
-        out_twice = encoder(twice, lidar2img_twice, IMG_SHAPE)
+        out = encoder(feats, lidar2img, IMG_SHAPE)['bev']
+        out_twice = encoder(twice, lidar2img_twice, IMG_SHAPE)['bev']
     assert torch.allclose(out, out_twice, atol=1e-5)
 
 
@@ -218,11 +218,13 @@ def test_encoder_uses_aligned_prev_bev():
     prev = torch.randn(1, 16, 6, 8)
     shift = translation(x=(PC_RANGE[3] - PC_RANGE[0]) / 8)
     with torch.no_grad():
-        out_none = encoder(feats, lidar2img, IMG_SHAPE)
-        out_id = encoder(feats, lidar2img, IMG_SHAPE, prev, translation())
-        out_shift = encoder(feats, lidar2img, IMG_SHAPE, prev, shift)
+        out_none = encoder(feats, lidar2img, IMG_SHAPE)['bev']
+        out_id = encoder(feats, lidar2img, IMG_SHAPE, prev,
+                         translation())['bev']
+        out_shift = encoder(feats, lidar2img, IMG_SHAPE, prev, shift)['bev']
         aligned = align_prev_bev(prev, shift, PC_RANGE)['bev']
-        out_pre = encoder(feats, lidar2img, IMG_SHAPE, aligned, translation())
+        out_pre = encoder(feats, lidar2img, IMG_SHAPE, aligned,
+                          translation())['bev']
     assert (out_id - out_none).abs().max() > 1e-3
     assert (out_shift - out_id).abs().max() > 1e-3
     assert torch.allclose(out_shift, out_pre, atol=1e-4)
@@ -235,7 +237,7 @@ def test_gradients(with_prev):
     feats = [f.requires_grad_() for f in make_feats(2, 3)]
     prev = torch.randn(2, 16, 6, 8, requires_grad=True) if with_prev else None
     curr2prev = translation(x=0.7, y=-0.3, batch=2) if with_prev else None
-    out = encoder(feats, lidar2img, IMG_SHAPE, prev, curr2prev)
+    out = encoder(feats, lidar2img, IMG_SHAPE, prev, curr2prev)['bev']
     (out * torch.randn_like(out)).sum().backward()
     inputs = feats + ([prev] if with_prev else [])
     for tensor in inputs:
@@ -253,9 +255,9 @@ def test_bfloat16_autocast():
     prev = torch.randn(2, 16, 6, 8)
     args = (feats, lidar2img, IMG_SHAPE, prev, translation(x=1., batch=2))
     with torch.no_grad():
-        ref = encoder(*args)
+        ref = encoder(*args)['bev']
         with torch.autocast('cpu', dtype=torch.bfloat16):
-            out = encoder(*args)
+            out = encoder(*args)['bev']
     assert out.shape == ref.shape
     assert torch.isfinite(out).all()
     err = (out.float() - ref).abs().mean() / ref.abs().mean()
@@ -283,16 +285,18 @@ def test_bad_inputs():
 def test_configs_build():
     cfg_dir = ROOT / 'configs' / '_base_' / 'bev_encoders'
     tiny = MODELS.build(
-        Config.fromfile(str(cfg_dir / 'bevformer_tiny.py')).bev_encoder)
+        Config.fromfile(str(cfg_dir /
+                            'bevformer_tiny.py')).bev_model.bev_encoder)
     assert isinstance(tiny, BEVFormerEncoder)
     assert (tiny.bev_h, tiny.bev_w, len(tiny.layers)) == (50, 50, 3)
-    base_cfg = Config.fromfile(str(cfg_dir / 'bevformer_base.py')).bev_encoder
+    base_cfg = Config.fromfile(str(cfg_dir /
+                                   'bevformer_base.py')).bev_model.bev_encoder
     assert base_cfg.bev_h == 200 and base_cfg.num_layers == 6
     assert base_cfg.embed_dims == 256 and base_cfg.num_levels == 4
     tiny.init_weights()
     lidar2img = make_lidar2img([0., math.pi], img_shape=(64, 96))[None]
     feats = [torch.randn(1, 2, 256, 4, 6)]
     with torch.no_grad():
-        out = tiny.eval()(feats, lidar2img, (64, 96))
+        out = tiny.eval()(feats, lidar2img, (64, 96))['bev']
     assert out.shape == (1, 256, 50, 50)
     assert torch.isfinite(out).all()

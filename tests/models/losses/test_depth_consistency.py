@@ -35,10 +35,10 @@ def wall_depth(K, E, x_wall=10.0):
     return ((x_wall - E[0, 3]) / rays[0]).reshape(1, H, W)
 
 
-def scene(yaws, positions, b=2):
+def scene(yaws, positions, b=2, x_wall=10.0):
     K = intrinsics()
     E = torch.stack([cam2ego(y, p) for y, p in zip(yaws, positions)])
-    depth = torch.stack([wall_depth(K, e) for e in E])
+    depth = torch.stack([wall_depth(K, e, x_wall) for e in E])
     return dict(
         depth=depth.expand(b, -1, -1, -1, -1).clone(),
         cam2img=K.expand(b, len(yaws), 4, 4).clone(),
@@ -54,12 +54,98 @@ def test_consistent_scene_is_zero_and_scaled_depth_is_not():
     overlap = maps['valid'].float().mean(dim=(0, 2, 3, 4))
     assert (overlap > 0.2).all() and (overlap < 1).all()
     scaled = dict(inputs, depth=inputs['depth'].clone())
-    scaled['depth'][:, 1] *= 1.1
+    scaled['depth'][:, 1] *= 1.2
     bad = loss(**scaled)
     assert value < 0.01 * bad
-    assert bad > 0.3  # ~10 % of ~10 m
+    # relative: |d - 1.2 d| / (d + 1.2 d) = 0.09 where camera 0 looks into
+    # camera 1 (the other direction is mostly occluded by the margin)
+    assert 0.05 < bad < 0.1
     assert torch.allclose(
         DepthConsistencyLoss()(**scaled), 1e-4 * bad, rtol=1e-5)
+
+
+def noisy(depth, seed=0, spread=0.1):
+    g = torch.Generator().manual_seed(seed)
+    return depth * (1 + spread * torch.rand(depth.shape, generator=g))
+
+
+@pytest.mark.parametrize('k', [0.5, 0.1])
+def test_shrinking_the_scene_is_not_rewarded(k):
+    """An absolute difference in metres falls with the depths' scale.
+
+    The wall is far enough for the views to overlap also at 0.1 x its
+    depth: where shrunk depths leave no overlap at all, the mean is empty.
+    """
+    # cameras at different x: a wall scaled about each camera is then no
+    # longer one wall
+    inputs = scene([20, -20], [[1.5, 0.3, 1.5], [1.0, -0.3, 1.5]], x_wall=30.0)
+    inputs['depth'] = noisy(inputs['depth'])
+    loss = DepthConsistencyLoss(loss_weight=1.0)
+    at_truth = loss(**inputs)
+    shrunk = loss(**dict(inputs, depth=k * inputs['depth']))
+    assert at_truth > 0.01  # the noise costs something
+    assert shrunk >= at_truth
+
+
+def box_depth(K, E, x_near, y_range, z_range, far):
+    """(1, H, W) depth of a box face x = x_near (ego frame) in front of
+    ``far``, inside the given y and z ranges."""
+    rays = E[:3, :3] @ torch.linalg.inv(K[:3, :3]) @ pixel_grid(H, W, K)
+    t = (x_near - E[0, 3]) / rays[0]
+    hit = E[:3, 3:] + t * rays
+    inside = (t > 0) & (hit[1] > y_range[0]) & (hit[1] < y_range[1]) & (
+        hit[2] > z_range[0]) & (
+            hit[2] < z_range[1])
+    return torch.where(inside.reshape(1, H, W), t.reshape(1, H, W), far)
+
+
+def test_occluded_pixels_are_left_out():
+    """Camera 1 sees a box just in front of it, outside camera 0's view: the
+    wall camera 0 sees behind it is occluded for camera 1, not an error."""
+    inputs = scene([20, -20], [[1.0, 0.3, 1.5], [1.0, -0.3, 1.5]], b=1)
+    K, E = inputs['cam2img'][0, 1], inputs['cam2ego'][0, 1]
+    inputs['depth'][0, 1] = box_depth(K, E, 1.5, (-0.3, -0.15), (1.2, 1.8),
+                                      inputs['depth'][0, 1])
+    assert (inputs['depth'][0, 1] < 1).float().mean() > 0.05
+    loss = DepthConsistencyLoss(loss_weight=1.0)
+    value, maps = loss(**inputs, return_map=True)
+    assert maps['occluded'][0, 0].float().mean() > 0.05  # 0 -> 1
+    assert not maps['occluded'][0, 1].any()
+    assert value < 1e-3
+    assert maps['valid'][0, 0].float().mean() > 0.1  # still counted
+
+
+def test_capped_depths_are_left_out():
+    inputs = scene([20, -20], [[1.0, 0.3, 1.5], [1.0, -0.3, 1.5]], b=1)
+    sky = torch.zeros(1, 1, H, W, dtype=torch.bool)
+    sky[..., :H // 3, :] = True
+    inputs['depth'] = torch.where(sky, torch.full_like(inputs['depth'], 40.),
+                                  inputs['depth'])
+    loss = DepthConsistencyLoss(loss_weight=1.0)
+    capped, maps = loss(**inputs, max_depth=40.0, return_map=True)
+    assert capped < 1e-3 and maps['valid'].any()
+    assert not maps['valid'][:, :, :, sky[0, 0]].any()
+    assert loss(**inputs) > 10 * capped  # the sky at the cap disagrees
+    # one cap per camera (focal-normalised depth caps each camera apart)
+    assert loss(**inputs, max_depth=torch.tensor([[40.0, 40.0]])) == capped
+    assert loss(
+        **inputs, max_depth=torch.tensor([[100.0, 100.0]])) == loss(**inputs)
+
+
+def test_each_camera_has_its_own_ego_pose():
+    """Cameras fire at different times: the ego moved 0.5 m between them."""
+    K = intrinsics()
+    E = torch.stack(
+        [cam2ego(20, [1.0, 0.3, 1.5]),
+         cam2ego(-20, [1.0, -0.3, 1.5])])
+    G = torch.eye(4).repeat(2, 1, 1)
+    G[1, 0, 3] = 0.5  # camera 1's ego pose: 0.5 m further forward
+    depth = torch.stack([wall_depth(K, g @ e) for g, e in zip(G, E)])
+    inputs = dict(
+        depth=depth[None], cam2img=K.expand(1, 2, 4, 4), cam2ego=E[None])
+    loss = DepthConsistencyLoss(loss_weight=1.0)
+    assert loss(**inputs, ego2global=G[None]) < 1e-4
+    assert loss(**inputs) > 0.01
 
 
 def test_gradients_reach_both_depths_and_autocast():
@@ -113,3 +199,9 @@ def test_bad_pairs_and_shapes_raise():
     with pytest.raises(ValueError, match='cam2img'):
         DepthConsistencyLoss()(inputs['depth'], inputs['cam2img'][:, :1],
                                inputs['cam2ego'])
+    with pytest.raises(ValueError, match='ego2global'):
+        DepthConsistencyLoss()(**inputs, ego2global=torch.eye(4))
+    with pytest.raises(ValueError, match='cap_ratio'):
+        DepthConsistencyLoss(cap_ratio=0)
+    with pytest.raises(ValueError, match='occlusion'):
+        DepthConsistencyLoss(occlusion=-0.1)

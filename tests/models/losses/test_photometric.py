@@ -45,6 +45,40 @@ def test_ssim_matches_windowed_reference():
     assert torch.allclose(stacked[:, 1], reference_ssim(y, x), atol=1e-5)
 
 
+def reference_pe(a, b, alpha=0.85):
+    """alpha (1 - SSIM) / 2 + (1 - alpha) |a - b|, channel mean, (B, 1, H, W).
+    """
+    dssim = (1 - reference_ssim(a, b)) / 2
+    pe = alpha * dssim + (1 - alpha) * (a - b).abs()
+    return pe.mean(1, keepdim=True)
+
+
+@pytest.mark.parametrize('alpha', [None, 0.3])
+def test_error_is_pinned_to_the_formula(alpha):
+    """pe = 0.85 (1 - SSIM) / 2 + 0.15 L1 exactly (alpha=None: the default),
+    not just its orderings."""
+    g = torch.Generator().manual_seed(5)
+    target = torch.rand(2, 3, 12, 16, generator=g, dtype=torch.float64)
+    warped = (
+        0.6 * target.unsqueeze(1) +
+        0.4 * torch.rand(2, 2, 3, 12, 16, generator=g, dtype=torch.float64))
+    kwargs = {} if alpha is None else dict(alpha=alpha)
+    alpha = 0.85 if alpha is None else alpha
+    loss = PhotometricLoss(automask=False, **kwargs)
+    err = loss.error(warped, target)['pe']
+    expected = torch.stack(
+        [reference_pe(warped[:, s], target, alpha) for s in range(2)], 1)
+    assert torch.allclose(err, expected, atol=1e-10)
+    # the loss is the mean of the per-pixel minimum of exactly that
+    assert torch.allclose(
+        loss(target, warped), expected.min(1).values.mean(), atol=1e-10)
+    # SSIM and L1 terms differ enough here that swapping their weights
+    # (alpha -> 1 - alpha) is far off
+    swapped = torch.stack(
+        [reference_pe(warped[:, s], target, 1 - alpha) for s in range(2)], 1)
+    assert (swapped - expected).abs().mean() > 0.01
+
+
 def test_identical_is_zero_and_grows_with_shift():
     img = smooth_image(2, 32, 48)
     loss = PhotometricLoss(automask=False)
@@ -151,10 +185,10 @@ def test_empty_mask_gives_zero_loss_and_zero_grad():
     target = smooth_image(2, 16, 16)
     warped = torch.rand(2, 2, 3, 16, 16, requires_grad=True)
     valid = torch.zeros(2, 2, 1, 16, 16, dtype=torch.bool)
-    for loss in (PhotometricLoss(), AdaptivePhotometricLoss()):
+    for loss in (PhotometricLoss(), AdaptivePhotometricLoss(automask=False)):
         kwargs = {}
         if isinstance(loss, AdaptivePhotometricLoss):
-            kwargs['sources_raw'] = warped.detach()
+            kwargs['identity'] = warped.detach()
         value = loss(target, [warped, warped], [valid, valid], **kwargs)
         value.backward()
         assert value.item() == 0
@@ -180,45 +214,90 @@ def test_gradients_flow_to_depth_and_pose():
         value = loss(
             target, out['img'].unsqueeze(1), out['valid'][:, None],
             **({} if type(loss) is PhotometricLoss else dict(
-                sources_raw=src.unsqueeze(1))))
+                identity=src.unsqueeze(1))))
         grads = torch.autograd.grad(value, [depth, axisangle, translation])
         for g in grads:
             assert torch.isfinite(g).all() and g.abs().sum() > 0
 
 
 @pytest.mark.parametrize('weight', ['one_minus_ssim', 'ssim'])
-def test_adaptive_weight_is_ssim_of_chosen_source(weight):
+def test_adaptive_weight_is_ssim_of_the_same_cameras_best_frame(weight):
+    """Eq. 7: S between the target and the same camera's adjacent frame.
+
+    Two adjacent frames (their warps and unwarped copies) and a neighbour
+    camera's view (frame -1) compete; the weight of every pixel, whoever
+    wins it, is the SSIM of the raw target and the adjacent frame whose
+    candidates match best, never the SSIM against the other camera.
+    """
     # float64: the reference computes variances in two passes.
     target = smooth_image(1, 24, 24, seed=0).double()
-    # Candidates in cat([identity, warped]) order, each with its raw image.
-    raw = torch.stack([
-        0.5 * target + 0.5 * smooth_image(1, 24, 24, seed=s) for s in (1, 2, 3)
+    adjacent = torch.stack([
+        0.6 * target + 0.4 * smooth_image(1, 24, 24, seed=s).double()
+        for s in (1, 2)
     ], 1)
     g = torch.Generator().manual_seed(4)
-    warped = target.unsqueeze(1) + 0.05 * torch.randn(
-        1, 2, 3, 24, 24, generator=g, dtype=torch.float64)
-    identity = (target + 0.05 * torch.randn(
-        1, 3, 24, 24, generator=g, dtype=torch.float64)).unsqueeze(1)
-    raw[:, 0] = identity[:, 0]
+    noise = 0.05 * torch.randn(1, 3, 3, 24, 24, generator=g).double()
+    warped = target.unsqueeze(1) + noise
+    # the neighbour's view matches best on the top half
+    top = torch.zeros(1, 1, 24, 24, dtype=torch.bool)
+    top[..., :12, :] = True
+    warped[:, 2] = torch.where(top, target, warped[:, 2])
     loss = AdaptivePhotometricLoss(weight=weight)
     value, maps = loss(
         target,
         warped,
-        identity=identity,
-        sources_raw=raw[:, 1:],
+        identity=adjacent,
+        source_frames=[0, 1, -1],
         return_map=True)
-    chosen = maps['index'][0, 0]
-    assert all((chosen == s).any() for s in range(3))  # all win somewhere
+    index = maps['index'][0, 0]
+    assert (index[1:11] == 4).all()  # the neighbour wins the top
+    assert all((index == k).any() for k in range(4))
+    # the same camera's best frame: its warp or its unwarped copy
+    pe = [reference_pe(x, target) for x in warped.unbind(1)]
+    pe_id = [reference_pe(x, target) for x in adjacent.unbind(1)]
+    per_frame = torch.stack([torch.minimum(pe[k], pe_id[k]) for k in range(2)])
+    best = per_frame.argmin(0)[0, 0]
+    assert (best == 0).any() and (best == 1).any()
     sim = torch.stack([
-        reference_ssim(raw[:, s], target).mean(1)[0] for s in range(3)
-    ]).clamp(0, 1)
-    sim = sim.gather(0, chosen[None])[0]
+        reference_ssim(adjacent[:, k], target).mean(1)[0] for k in range(2)
+    ]).clamp(0, 1).gather(0, best[None])[0]
     expected = 1 - sim if weight == 'one_minus_ssim' else sim
     assert torch.allclose(maps['weight'][0, 0], expected, atol=1e-8)
+    # not the SSIM against the neighbour camera's image
+    other = reference_ssim(warped[:, 2], target).mean(1)[0, 1:11].clamp(0, 1)
+    other = 1 - other if weight == 'one_minus_ssim' else other
+    assert (maps['weight'][0, 0, 1:11] - other).abs().mean() > 0.2
     _, plain = PhotometricLoss()(
-        target, warped, identity=identity, return_map=True)
+        target, warped, identity=adjacent, return_map=True)
     assert torch.equal(plain['index'], maps['index'])
     assert torch.allclose(value, (plain['loss'] * expected).mean())
+
+
+def test_adaptive_weight_without_automask_and_invalid_warps():
+    """Without automasking only the warps choose the frame; where no warp
+    of the camera is valid, the adjacent frame that looks most alike."""
+    target = smooth_image(1, 16, 16, seed=0).double()
+    adjacent = torch.stack([
+        0.5 * target + 0.5 * smooth_image(1, 16, 16, seed=s).double()
+        for s in (1, 2)
+    ], 1)
+    # frame 0's warp is perfect where valid
+    warped = torch.stack([target, adjacent[:, 0]], 1)
+    valid = torch.ones(1, 2, 1, 16, 16, dtype=torch.bool)
+    valid[..., :8, :] = False  # no valid warp on the top half
+    loss = AdaptivePhotometricLoss(automask=False)
+    _, maps = loss(target, warped, valid, identity=adjacent, return_map=True)
+    sim = torch.stack([
+        reference_ssim(adjacent[:, k], target).mean(1)[0] for k in range(2)
+    ]).clamp(0, 1)
+    alike = reference_pe(adjacent[:, 0],
+                         target) < reference_pe(adjacent[:, 1], target)
+    assert alike.any() and not alike.all()
+    fallback = torch.where(alike[0, 0], sim[0], sim[1])
+    weight = maps['weight'][0, 0]
+    assert torch.allclose(weight[8:], 1 - sim[0][8:], atol=1e-8)
+    assert torch.allclose(weight[:8], 1 - fallback[:8], atol=1e-8)
+    assert not maps['counted'][..., :8, :].any()
 
 
 def test_adaptive_zero_on_static_identical_regions():
@@ -229,7 +308,7 @@ def test_adaptive_zero_on_static_identical_regions():
     raw = torch.where(left, target, smooth_image(1, 32, 32, seed=1))
     warped = (target + 0.1 * torch.randn(1, 3, 32, 32)).unsqueeze(1)
     _, ada = AdaptivePhotometricLoss(automask=False)(
-        target, warped, sources_raw=raw.unsqueeze(1), return_map=True)
+        target, warped, identity=raw.unsqueeze(1), return_map=True)
     _, plain = PhotometricLoss(automask=False)(target, warped, return_map=True)
     assert (ada['loss'][..., :15] == 0).all()
     assert (plain['loss'][..., :15] > 0).all()
@@ -239,9 +318,21 @@ def test_adaptive_zero_on_static_identical_regions():
 def test_adaptive_bad_arguments():
     with pytest.raises(ValueError, match='weight'):
         AdaptivePhotometricLoss(weight='inverse')
+    with pytest.raises(ValueError, match='alpha'):
+        PhotometricLoss(alpha=1.5)
     img = torch.rand(1, 3, 8, 8)
-    with pytest.raises(ValueError, match='sources_raw'):
+    with pytest.raises(ValueError, match='identity'):
         AdaptivePhotometricLoss()(img, img[:, None])
+    two = torch.stack([img, img], 1)
+    with pytest.raises(ValueError, match='give source_frames'):
+        AdaptivePhotometricLoss()(img, two, identity=img[:, None])
+    for frames in ([0], [0, 1], [0, -2]):
+        with pytest.raises(ValueError, match='source_frames'):
+            AdaptivePhotometricLoss()(
+                img, two, identity=img[:, None], source_frames=frames)
+    with pytest.raises(ValueError, match='identity must be'):
+        AdaptivePhotometricLoss(automask=False)(
+            img, two, identity=img[:, :, None], source_frames=[0, -1])
     with pytest.raises(ValueError, match='warped'):
         PhotometricLoss()(img, img)
 
@@ -256,9 +347,9 @@ def test_float32_and_autocast_bfloat16():
     for loss in (PhotometricLoss(), AdaptivePhotometricLoss()):
         kwargs = dict(identity=identity)
         if isinstance(loss, AdaptivePhotometricLoss):
-            kwargs['sources_raw'] = warped[0]
+            kwargs['source_frames'] = [0, -1]
         ref = loss(target, warped, **kwargs)
-        bf16 = {k: v.bfloat16() for k, v in kwargs.items()}
+        bf16 = dict(kwargs, identity=identity.bfloat16())
         with torch.autocast('cpu', dtype=torch.bfloat16):
             out = loss(target.bfloat16(), [w.bfloat16() for w in warped],
                        **bf16)

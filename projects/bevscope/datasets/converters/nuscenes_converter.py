@@ -26,8 +26,12 @@ Conventions of the written file (the project's choices):
 - Speeds are the horizontal norm of ``NuScenes.box_velocity`` (m/s); an
   object whose velocity cannot be estimated (a single annotation) gets 0.
 """
+import json
 import os
 import os.path as osp
+import re
+import shutil
+import socket
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import mmengine
@@ -41,11 +45,17 @@ from nuscenes.utils.geometry_utils import transform_matrix
 from nuscenes.utils.splits import create_splits_scenes
 from pyquaternion import Quaternion
 
+from ...utils import ConversionError
+
 INFO_FORMAT = 'bevscope-surround'
 INFO_VERSION = 1
 CAM_NAMES = ('CAM_FRONT', 'CAM_FRONT_RIGHT', 'CAM_FRONT_LEFT', 'CAM_BACK',
              'CAM_BACK_LEFT', 'CAM_BACK_RIGHT')
 ADJACENT_KEYS = {-1: 'prev', 1: 'next'}
+# per-camera info keys a history frame for the temporal BEV may be read
+# from: the previous keyframe (2 Hz, 0.5 s earlier), or the previous
+# adjacent frame (``prev``: a 12 Hz sweep by default)
+HISTORY_KEYS = ('prev_keyframe', 'prev')
 # role of the written file -> nuScenes split name, per version
 SPLITS = {
     'v1.0-trainval': {
@@ -62,6 +72,8 @@ SPLITS = {
 }
 EVAL_ROLES = ('val', 'test')
 LIDAR = 'LIDAR_TOP'
+# bytes of one LIDAR_TOP point in a .pcd.bin: x, y, z, intensity, ring
+LIDAR_POINT_BYTES = 5 * 4
 # the 12 edges of a devkit box (corner order of ``Box.corners``)
 BOX_EDGES = np.array([(0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7),
                       (7, 4), (0, 4), (1, 5), (2, 6), (3, 7)])
@@ -215,6 +227,10 @@ class SampleConverter:
             exported (m). Defaults to 1e-3.
         overwrite_depth (bool): Recompute sparse depth files that exist
             already (otherwise a rerun resumes). Defaults to False.
+        write_dir (str, optional): Where new sparse depth files are written
+            (``write_dir/sparse_depth/``), e.g. a temporary folder that is
+            moved into ``out_dir`` once everything succeeded; files already
+            in ``out_dir`` count as done. Defaults to None (``out_dir``).
     """
 
     def __init__(self,
@@ -222,12 +238,14 @@ class SampleConverter:
                  out_dir: str,
                  adjacent: str = 'sweep',
                  min_depth: float = 1e-3,
-                 overwrite_depth: bool = False) -> None:
+                 overwrite_depth: bool = False,
+                 write_dir: Optional[str] = None) -> None:
         if adjacent not in ('sweep', 'keyframe'):
             raise ValueError(f'adjacent must be "sweep" or "keyframe", '
                              f'got "{adjacent}"')
         self.nusc = nusc
         self.out_dir = out_dir
+        self.write_dir = write_dir or out_dir
         self.adjacent = adjacent
         self.min_depth = min_depth
         self.overwrite_depth = overwrite_depth
@@ -285,6 +303,52 @@ class SampleConverter:
         if not neighbour:
             return None
         return self.nusc.get('sample', neighbour)['data'][cam]
+
+    def check(self, sample_token: str) -> None:
+        """Check the files that the sample's info entry will point to.
+
+        Run over every sample before anything is written: the LIDAR_TOP
+        keyframe (its record and a whole number of points in its
+        ``.pcd.bin``) and every camera's keyframe and previous / next
+        image.
+
+        Args:
+            sample_token (str): Sample token.
+
+        Raises:
+            ConversionError: Naming the sample and the missing / broken
+                file or record.
+        """
+        nusc = self.nusc
+        sample = nusc.get('sample', sample_token)
+        for channel in (LIDAR, *self.cam_names):
+            if channel not in sample['data']:
+                raise ConversionError(
+                    f'sample {sample_token} has no {channel} keyframe in '
+                    f'{osp.join(nusc.table_root, "sample_data.json")}')
+        lidar = nusc.get_sample_data_path(sample['data'][LIDAR])
+        if not osp.isfile(lidar):
+            raise ConversionError(f'LiDAR keyframe {lidar} of sample '
+                                  f'{sample_token} not found')
+        size = osp.getsize(lidar)
+        if size == 0 or size % LIDAR_POINT_BYTES:
+            raise ConversionError(
+                f'LiDAR keyframe {lidar} of sample {sample_token} is '
+                f'truncated: {size} bytes is not a whole number of '
+                f'{LIDAR_POINT_BYTES}-byte points (x, y, z, intensity, ring '
+                f'as float32)')
+        for cam in self.cam_names:
+            frames = {'keyframe': sample['data'][cam]}
+            for key in ADJACENT_KEYS.values():
+                frames[key] = self.adjacent_token(sample, cam, key)
+            for key, token in frames.items():
+                if token is None:
+                    continue
+                path = nusc.get_sample_data_path(token)
+                if not osp.isfile(path):
+                    raise ConversionError(
+                        f'camera image {path} not found (sample '
+                        f'{sample_token}, camera {cam}, {key} frame)')
 
     def instances(self, sample: dict, lidar2global: np.ndarray) -> List[dict]:
         """Annotated boxes of a keyframe in its LIDAR_TOP frame.
@@ -393,6 +457,9 @@ class SampleConverter:
             for key in ADJACENT_KEYS.values():
                 token = self.adjacent_token(sample, cam, key)
                 img[key] = self.camera_frame(token) if token else None
+            prev = sample['prev']
+            img['prev_keyframe'] = None if not prev else self.camera_frame(
+                nusc.get('sample', prev)['data'][cam])
             images[cam] = img
         instances = self.instances(sample, lidar2global)
         info = dict(
@@ -414,7 +481,8 @@ class SampleConverter:
             rel = osp.join('sparse_depth', f'{sample_token}.npz')
             path = osp.join(self.out_dir, rel)
             if self.overwrite_depth or not osp.exists(path):
-                self.export_depth(info, sample, lidar2global, path)
+                self.export_depth(info, sample, lidar2global,
+                                  osp.join(self.write_dir, rel))
             info['sparse_depth_path'] = rel
         return info
 
@@ -505,6 +573,125 @@ def split_samples(nusc: NuScenes, split: str) -> List[str]:
     return tokens
 
 
+def _broken_table(table_root: str) -> Optional[str]:
+    """The first ``.json`` table of a folder that does not parse."""
+    for name in sorted(os.listdir(table_root)):
+        path = osp.join(table_root, name)
+        if not name.endswith('.json'):
+            continue
+        try:
+            with open(path) as f:
+                json.load(f)
+        except json.JSONDecodeError:
+            return path
+    return None
+
+
+def load_tables(root_path: str, version: str) -> NuScenes:
+    """Load the devkit tables, naming the folder or file at fault.
+
+    Args:
+        root_path (str): Dataset root (holds ``<version>/``).
+        version (str): nuScenes version.
+
+    Returns:
+        NuScenes: The tables.
+
+    Raises:
+        ConversionError: The root or the version folder is missing, or a
+            table is missing, truncated or inconsistent.
+    """
+    table_root = osp.join(root_path, version)
+    if not osp.isdir(root_path):
+        raise ConversionError(f'dataset root {root_path} not found')
+    if not osp.isdir(table_root):
+        found = sorted(
+            d for d in os.listdir(root_path)
+            if d.startswith('v1.0-') and osp.isdir(osp.join(root_path, d)))
+        hint = (f'; it has {", ".join(found)} (pick it with --version)'
+                if found else ' (is it a nuScenes dataset root?)')
+        raise ConversionError(f'nuScenes {version} tables {table_root} not '
+                              f'found in {root_path}{hint}')
+    try:
+        return NuScenes(version=version, dataroot=root_path, verbose=False)
+    except json.JSONDecodeError as err:
+        path = _broken_table(table_root) or table_root
+        raise ConversionError(f'table {path} is not valid JSON (truncated?): '
+                              f'{err}') from err
+    except FileNotFoundError as err:
+        raise ConversionError(
+            f'table {err.filename} not found: the {version} tables in '
+            f'{table_root} are incomplete') from err
+    except Exception as err:  # the devkit's own errors name no file
+        raise ConversionError(f'cannot load the nuScenes {version} tables in '
+                              f'{table_root}: {type(err).__name__}: '
+                              f'{err}') from err
+
+
+def _first_missing(path: str) -> Optional[str]:
+    """The outermost folder of ``path`` that does not exist yet, if any."""
+    missing = None
+    path = osp.abspath(path)
+    while not osp.exists(path):
+        missing, path = path, osp.dirname(path)
+    return missing
+
+
+def _staging_name(info_prefix: str) -> str:
+    """Name of this run's temporary output folder (hidden)."""
+    return f'.{info_prefix}_infos.tmp-{socket.gethostname()}-{os.getpid()}'
+
+
+def _process_alive(pid: int) -> bool:
+    """Whether a process of this host with that id exists."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process
+        return True
+    return True
+
+
+def remove_stale_staging(out_dir: str, info_prefix: str) -> List[str]:
+    """Remove temporary output folders left by killed runs of this host.
+
+    A folder is stale when its name is that of :func:`_staging_name` with
+    this host's name and its process is gone.
+
+    Args:
+        out_dir (str): The output folder.
+        info_prefix (str): Info file prefix of the runs.
+
+    Returns:
+        list[str]: The removed folders.
+    """
+    pattern = re.compile(rf'^\.{re.escape(info_prefix)}_infos\.tmp-'
+                         rf'{re.escape(socket.gethostname())}-(\d+)$')
+    removed = []
+    for name in sorted(os.listdir(out_dir)):
+        match = pattern.match(name)
+        if match and not _process_alive(int(match.group(1))):
+            shutil.rmtree(osp.join(out_dir, name), ignore_errors=True)
+            removed.append(osp.join(out_dir, name))
+    return removed
+
+
+def _commit(staging: str, out_dir: str, names: Sequence[str]) -> None:
+    """Move the staged sparse depth files, then the info files, in place.
+
+    Each move is a rename within ``out_dir``'s file system; the info files,
+    which point to the depth files, come last.
+    """
+    src = osp.join(staging, 'sparse_depth')
+    dst = osp.join(out_dir, 'sparse_depth')
+    os.makedirs(dst, exist_ok=True)
+    for name in os.listdir(src):
+        os.replace(osp.join(src, name), osp.join(dst, name))
+    for name in names:
+        os.replace(osp.join(staging, name), osp.join(out_dir, name))
+
+
 # the converter of the current run, inherited by forked workers
 _WORKER: Dict[str, SampleConverter] = {}
 
@@ -512,8 +699,8 @@ _WORKER: Dict[str, SampleConverter] = {}
 def _init_worker(root_path: str, version: str, kwargs: dict) -> None:
     """Pool initializer: load the tables unless inherited by fork."""
     if 'converter' not in _WORKER:
-        nusc = NuScenes(version=version, dataroot=root_path, verbose=False)
-        _WORKER['converter'] = SampleConverter(nusc, **kwargs)
+        _WORKER['converter'] = SampleConverter(
+            load_tables(root_path, version), **kwargs)
 
 
 def _convert(task: Tuple[str, bool]) -> dict:
@@ -542,7 +729,9 @@ def create_surround_infos(root_path: str,
     ``timestamp``, ``is_key_frame``), ``instances`` -
     and ``scene_token``, ``frame_idx`` (index of the keyframe in its scene),
     ``object_speeds``, per camera ``prev`` / ``next`` (the same per-frame
-    fields, or None at a recording's end) and, for val/test,
+    fields, or None at a recording's end) and ``prev_keyframe`` (the
+    camera's frame of the previous keyframe, a history frame for the
+    temporal BEV; None at a scene start) and, for val/test,
     ``sparse_depth_path``.
 
     Args:
@@ -568,21 +757,58 @@ def create_surround_infos(root_path: str,
     Returns:
         dict[str, str]: Split role (``train``/``val``/``test``) -> path of
         the written info file.
+
+    Raises:
+        ConversionError: Bad input, in one line naming the file or token:
+            the root, version folder or a table missing or truncated (see
+            :func:`load_tables`), a sample without its LiDAR keyframe, a
+            truncated ``.pcd.bin`` or a missing image (see
+            :meth:`SampleConverter.check`), an unwritable ``out_dir``.
+
+    All or nothing: the tables and every sample's files are checked before
+    anything is written; the outputs (info files and new sparse depth
+    files) are written into a hidden temporary folder in ``out_dir`` and
+    moved in place only when every split succeeded. After a failure the
+    temporary folder is removed and the old outputs are as they were; a
+    folder left by a killed run is removed by the next run (recognised by
+    its name, this host and a process id that is gone).
     """
     if version not in SPLITS:
-        raise ValueError(f'unknown version "{version}"; expected one of '
-                         f'{", ".join(SPLITS)}')
+        raise ConversionError(f'unknown version "{version}"; expected one of '
+                              f'{", ".join(SPLITS)}')
     out_dir = out_dir or root_path
-    mmengine.mkdir_or_exist(osp.join(out_dir, 'sparse_depth'))
-    nusc = NuScenes(version=version, dataroot=root_path, verbose=False)
+    nusc = load_tables(root_path, version)
+    # validate first: every file the infos will point to
+    split_tokens = {
+        role: split_samples(nusc, split)
+        for role, split in SPLITS[version].items()
+    }
+    converter = SampleConverter(
+        nusc, out_dir, adjacent=adjacent, overwrite_depth=overwrite_depth)
+    for tokens in split_tokens.values():
+        for token in tokens:
+            converter.check(token)
+    # write after, into a temporary folder moved in place at the end
+    created = _first_missing(out_dir)
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+        for stale in remove_stale_staging(out_dir, info_prefix):
+            print(f'removed {stale}, the temporary folder of a stopped run')
+        staging = osp.join(out_dir, _staging_name(info_prefix))
+        os.makedirs(osp.join(staging, 'sparse_depth'))
+    except OSError as err:
+        raise ConversionError(f'cannot write to {out_dir}: {err}') from err
     kwargs = dict(
-        out_dir=out_dir, adjacent=adjacent, overwrite_depth=overwrite_depth)
-    converter = SampleConverter(nusc, **kwargs)
+        out_dir=out_dir,
+        adjacent=adjacent,
+        overwrite_depth=overwrite_depth,
+        write_dir=staging)
+    converter.write_dir = staging
     _WORKER['converter'] = converter
-    written = {}
+    staged, done = {}, False
     try:
         for role, split in SPLITS[version].items():
-            tokens = split_samples(nusc, split)
+            tokens = split_tokens[role]
             tasks = [(token, role in EVAL_ROLES) for token in tokens]
             print(f'{version} {role} ({split}): {len(tasks)} keyframes')
             if not tasks:
@@ -626,10 +852,20 @@ def create_surround_infos(root_path: str,
                 num_samples=len(kept),
                 has_sparse_depth=role in EVAL_ROLES,
                 **counts)
-            path = osp.join(out_dir, info_filename(info_prefix, role))
-            dump_atomic(dict(metainfo=metainfo, data_list=kept), path)
-            written[role] = path
-            print(f'wrote {path}')
+            name = info_filename(info_prefix, role)
+            dump_atomic(
+                dict(metainfo=metainfo, data_list=kept),
+                osp.join(staging, name))
+            staged[role] = name
+        _commit(staging, out_dir, list(staged.values()))
+        done = True
     finally:
         _WORKER.clear()
+        shutil.rmtree(staging, ignore_errors=True)
+        if not done and created is not None:
+            shutil.rmtree(created, ignore_errors=True)
+    written = {}
+    for role, name in staged.items():
+        written[role] = osp.join(out_dir, name)
+        print(f'wrote {written[role]}')
     return written

@@ -1,8 +1,9 @@
 from .augment import SurroundColorJitter, SurroundResizeCrop
+from .dense_depth import LoadSurroundDenseDepth
 from .formatting import PackSurroundInputs
 from .loading import LoadSparseDepth, LoadSurroundFrames
 
 __all__ = [
     'LoadSparseDepth', 'LoadSurroundFrames', 'PackSurroundInputs',
-    'SurroundColorJitter', 'SurroundResizeCrop'
+    'SurroundColorJitter', 'SurroundResizeCrop', 'LoadSurroundDenseDepth'
 ]

@@ -178,17 +178,25 @@ def colour_matrix(brightness: float, contrast: float, saturation: float,
 class SurroundColorJitter(BaseTransform):
     """Colour jitter drawn per camera, identical across its frames.
 
-    The photometric loss compares a camera's target frame with its warped
-    neighbours, so all frames of one camera get exactly the same colour map
-    (its contrast reference is the target frame's mean luma). Different
-    cameras draw independently, like real cameras whose exposure differs
-    (spatial losses between cameras then see that difference, as they do
-    on the real rig).
+    The networks see the jittered frames; the photometric losses must not
+    (DESIGN "Losses"): the jitter is drawn independently per camera, like
+    real exposure differences, so a cross-camera comparison of jittered
+    images would compare differently coloured pictures. The un-jittered
+    frames are therefore kept as ``imgs_raw`` (packed by
+    ``PackSurroundInputs``, used by the losses), only while the transform
+    is on (``enabled`` and ``prob > 0``). They share the arrays of the
+    cameras that are not jittered, so no image is copied here. All frames
+    of one camera get exactly the same colour map (its contrast reference
+    is the target frame's mean luma). Put it after the geometric
+    transforms: ``imgs_raw`` must show the same pixels as ``imgs``.
 
     Required Keys: imgs (N lists of T (H, W, 3) RGB images; uint8 ones are
     rounded and saturated)
 
     Modified Keys: imgs
+
+    Added Keys: imgs_raw (N lists of T images, the un-jittered ``imgs``;
+    only while the transform is on)
 
     Args:
         brightness (float): Factor drawn from [1 - b, 1 + b]. Defaults to
@@ -210,6 +218,18 @@ class SurroundColorJitter(BaseTransform):
                  hue: float = 0.05,
                  prob: float = 0.5,
                  enabled: bool = True) -> None:
+        if not 0 <= prob <= 1:
+            raise ValueError(f'SurroundColorJitter: prob must lie in [0, 1], '
+                             f'got {prob}')
+        spreads = dict(
+            brightness=brightness,
+            contrast=contrast,
+            saturation=saturation,
+            hue=hue)
+        negative = {k: v for k, v in spreads.items() if v < 0}
+        if negative:
+            raise ValueError(f'SurroundColorJitter: spreads must be >= 0, got '
+                             f'{negative}')
         self.brightness = brightness
         self.contrast = contrast
         self.saturation = saturation
@@ -230,8 +250,14 @@ class SurroundColorJitter(BaseTransform):
 
     def transform(self, results: dict) -> dict:
         """Jitter the colours; see the class docstring for the keys."""
-        if not self.enabled:
+        if not self.enabled or self.prob <= 0:
             return results
+        if 'imgs_raw' in results:
+            raise ValueError('SurroundColorJitter: the results already hold '
+                             'imgs_raw (a second colour jitter in the '
+                             'pipeline?)')
+        # the frames are replaced, not modified: the originals stay intact
+        results['imgs_raw'] = [list(frames) for frames in results['imgs']]
         for frames in results['imgs']:
             if np.random.rand() >= self.prob:
                 continue

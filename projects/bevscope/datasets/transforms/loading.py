@@ -1,6 +1,6 @@
 """Loading of the surround frames and of the sparse depth ground truth."""
 import io
-from typing import List, Optional
+from typing import List, Optional, Union
 
 import mmcv
 import numpy as np
@@ -8,11 +8,18 @@ from mmcv.transforms import BaseTransform
 from mmdet3d.registry import TRANSFORMS
 from mmengine.fileio import get
 
+from ...utils import BadImageError, image_defect
 from ..converters import ADJACENT_KEYS
 
 
-def _frame(cam_info: dict, frame_id: int) -> dict:
-    """The info of frame ``frame_id`` of a camera (0: the keyframe)."""
+def _frame(cam_info: dict, frame_id: Union[int, str]) -> dict:
+    """The info of frame ``frame_id`` of a camera.
+
+    0 is the keyframe, -1 / 1 the adjacent frames, a string the history
+    frame of that info key (``'prev_keyframe'``).
+    """
+    if isinstance(frame_id, str):
+        return cam_info[frame_id]
     return cam_info if frame_id == 0 else cam_info[ADJACENT_KEYS[frame_id]]
 
 
@@ -30,7 +37,8 @@ class LoadSurroundFrames(BaseTransform):
     - images (dict): per camera the keyframe's ``img_path``, ``height``,
       ``width``, ``cam2img``, ``cam2ego``, ``ego2global`` and ``prev`` /
       ``next`` with the same fields
-    - cam_names (list[str]), frame_ids (list[int])
+    - cam_names (list[str]), frame_ids (list[int], and a history frame's
+      info key last, e.g. ``'prev_keyframe'``)
     - ego2global, lidar_points['lidar2ego'], token
 
     Added Keys:
@@ -57,20 +65,37 @@ class LoadSurroundFrames(BaseTransform):
 
     def _read(self, frame: dict, token: str, cam: str,
               frame_id: int) -> np.ndarray:
-        """Read one RGB image, with errors naming the file and sample."""
+        """Read one RGB image, with errors naming the file and sample.
+
+        Raises:
+            FileNotFoundError: The file is not there.
+            BadImageError: It is empty, a truncated JPEG or PNG (see
+                :func:`~projects.bevscope.utils.image_defect`) or no image
+                the decoder reads; ``SurroundDepthDataset(on_bad_image=
+                'skip')`` skips such a sample.
+            ValueError: Its size is not the one of the info file.
+        """
         path = frame['img_path']
         where = f'(sample token {token}, camera {cam}, frame id {frame_id})'
         try:
             buf = get(path, backend_args=self.backend_args)
         except FileNotFoundError as err:
             raise FileNotFoundError(f'image {path} not found {where}') from err
-        img = mmcv.imfrombytes(
-            buf,
-            flag='color',
-            channel_order='rgb',
-            backend=self.imdecode_backend)
+        defect = image_defect(buf)
+        if defect is not None:
+            raise BadImageError(f'image {path} {where} is {defect}')
+        undecodable = (f'cannot decode image {path} {where}: not an image '
+                       f'file the {self.imdecode_backend} backend reads')
+        try:  # mmcv's cv2 path raises cv2.error for bytes that are no image
+            img = mmcv.imfrombytes(
+                buf,
+                flag='color',
+                channel_order='rgb',
+                backend=self.imdecode_backend)
+        except Exception as err:
+            raise BadImageError(undecodable) from err
         if img is None:
-            raise OSError(f'cannot decode image {path} {where}')
+            raise BadImageError(undecodable)
         expected = (frame['height'], frame['width'])
         if img.shape[:2] != expected:
             raise ValueError(f'image {path} {where} is {img.shape[:2]}, the '

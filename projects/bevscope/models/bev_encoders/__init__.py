@@ -1,9 +1,13 @@
 from .anchored_deformable_attention import AnchoredDeformableAttention
+from .base import BaseBEVEncoder
+from .bevdet4d import BEVDet4DEncoder
 from .bevformer import BEVFormerEncoder, BEVFormerLayer
+from .lss import BEVDetEncoder, LSSViewTransform
 from .spatial_cross_attention import SpatialCrossAttention
 from .temporal_self_attention import TemporalSelfAttention
 
 __all__ = [
-    'AnchoredDeformableAttention', 'BEVFormerEncoder', 'BEVFormerLayer',
-    'SpatialCrossAttention', 'TemporalSelfAttention'
+    'AnchoredDeformableAttention', 'BaseBEVEncoder', 'BEVDetEncoder',
+    'BEVDet4DEncoder', 'BEVFormerEncoder', 'BEVFormerLayer',
+    'LSSViewTransform', 'SpatialCrossAttention', 'TemporalSelfAttention'
 ]

@@ -1,22 +1,113 @@
 """Multi-scale deformable attention with several reference points a query."""
 import math
+from typing import Tuple
 
 import torch
+import torch.nn.functional as F
 from mmcv.ops import MultiScaleDeformableAttention
-from mmcv.ops.multi_scale_deform_attn import (
-    MultiScaleDeformableAttnFunction, multi_scale_deformable_attn_pytorch)
+from mmcv.ops.multi_scale_deform_attn import MultiScaleDeformableAttnFunction
 from mmdet3d.utils import OptMultiConfig
 from torch import Tensor
+
+
+def _corners(coord: Tensor, size: int) -> Tuple[Tensor, Tensor, Tensor]:
+    """Left corner and bilinear weights along one axis of a padded map.
+
+    The map of ``size`` cells is zero-padded by one on both sides (padded
+    index = index + 1). The coordinate is clamped to ``[-1, size]``, where
+    all its corners are padding or weighted zero, so each padded corner
+    lies in the map and no bounds test is needed; ``grid_sample``'s
+    zero padding gives the same values and gradients (clamped coordinates
+    get gradient zero, as points outside the map do there).
+
+    Args:
+        coord (Tensor): (...) pixel coordinate, pixel centres at integers.
+        size (int): Cells along the axis.
+
+    Returns:
+        tuple[Tensor, Tensor, Tensor]: ``first`` (...) int32 padded index
+        of the left corner, the weights (...) of it and of its right
+        neighbour.
+    """
+    coord = coord.clamp(-1, size)
+    floor = coord.detach().floor().clamp_(max=size - 1)
+    frac = coord - floor
+    return floor.to(torch.int32).add_(1), 1 - frac, frac
+
+
+def deformable_sampling_pytorch(value: Tensor, spatial_shapes: Tensor,
+                                locations: Tensor, weights: Tensor) -> Tensor:
+    """``multi_scale_deformable_attn_pytorch`` of mmcv, cheaper on CPU.
+
+    The same weighted bilinear sampling (``grid_sample``, ``align_corners=
+    False``, zero padding), formulated as one weighted gather-and-sum per
+    level: each (camera, query, head) output row is the sum over points
+    and four corners of ``attention * bilinear weight * value row``, one
+    ``F.embedding_bag`` (a fused gather with per-sample weights, and its
+    backward) over the level's zero-padded value map. Nothing of size
+    (levels x points x channels) per query is stacked, and the value is
+    not transposed per head.
+
+    Args:
+        value (Tensor): (bs, num_value, num_heads, head_dims), levels
+            flattened row-major and concatenated.
+        spatial_shapes (Tensor): (num_levels, 2) long ``(h, w)`` per level.
+        locations (Tensor): (bs, num_query, num_heads, num_levels,
+            num_points, 2) normalised ``(x, y)``, [0, 1] inside the map.
+        weights (Tensor): (bs, num_query, num_heads, num_levels, num_points)
+            attention weights.
+
+    Returns:
+        Tensor: (bs, num_query, num_heads * head_dims).
+    """
+    bs, _, num_heads, head_dims = value.shape
+    num_query, num_points = locations.shape[1], locations.shape[4]
+    shapes = [tuple(s) for s in spatial_shapes.tolist()]
+    if (torch.is_grad_enabled() and not value.requires_grad
+            and (locations.requires_grad or weights.requires_grad)):
+        # embedding_bag cannot differentiate the weights alone.
+        value = value.detach().requires_grad_()
+    levels = value.split([h * w for h, w in shapes], 1)
+    output = None
+    for level, ((h, w), level_value) in enumerate(zip(shapes, levels)):
+        # (bs, h + 2, w + 2, heads, dims) zero-padded map, one row per
+        # (camera, y, x, head); int32 row indices where they fit.
+        num_rows = bs * (h + 2) * (w + 2) * num_heads
+        itype = torch.int32 if num_rows < 2**31 else torch.int64
+        batch = torch.arange(bs, device=value.device, dtype=itype)
+        heads = torch.arange(num_heads, device=value.device, dtype=itype)
+        table = F.pad(
+            level_value.view(bs, h, w, num_heads, head_dims),
+            (0, 0, 0, 0, 1, 1, 1, 1)).view(-1, head_dims)
+        loc = locations[:, :, :, level]
+        x0, left, right = _corners(loc[..., 0] * w - 0.5, w)
+        y0, top, bottom = _corners(loc[..., 1] * h - 0.5, h)
+        rows = (batch.view(-1, 1, 1, 1) * (h + 2) + y0) * (w + 2) + x0
+        rows = rows.mul_(num_heads).add_(heads.view(1, 1, -1, 1))
+        step_x, step_y = num_heads, (w + 2) * num_heads
+        index = torch.stack(
+            [rows, rows + step_x, rows + step_y, rows + (step_x + step_y)], -2)
+        attn = weights[:, :, :, level]
+        top, bottom = top * attn, bottom * attn
+        corner_weights = torch.stack(
+            [top * left, top * right, bottom * left, bottom * right], -2)
+        out = F.embedding_bag(
+            index.view(-1, 4 * num_points),
+            table,
+            per_sample_weights=corner_weights.view(-1, 4 * num_points),
+            mode='sum')
+        output = out if output is None else output + out
+    return output.view(bs, num_query, num_heads * head_dims)
 
 
 def deformable_sampling(value: Tensor, spatial_shapes: Tensor,
                         level_start_index: Tensor, locations: Tensor,
                         weights: Tensor, im2col_step: int) -> Tensor:
-    """Weighted bilinear sampling of multi-scale values (mmcv's kernels).
+    """Weighted bilinear sampling of multi-scale values.
 
     Runs mmcv's compiled op on CUDA (float32 or float16; bfloat16 is run in
-    float32, which the kernel requires) and mmcv's pure-PyTorch path in
-    float32 elsewhere.
+    float32, which the kernel requires) and
+    :func:`deformable_sampling_pytorch` elsewhere (in float32 at least).
 
     Args:
         value (Tensor): (bs, num_value, num_heads, head_dims), levels
@@ -44,10 +135,10 @@ def deformable_sampling(value: Tensor, spatial_shapes: Tensor,
             value.to(dtype), spatial_shapes, level_start_index,
             locations.to(dtype), weights.to(dtype), step)
     else:
-        output = multi_scale_deformable_attn_pytorch(value.float(),
-                                                     spatial_shapes,
-                                                     locations.float(),
-                                                     weights.float())
+        dtype = torch.promote_types(value.dtype, torch.float32)
+        output = deformable_sampling_pytorch(
+            value.to(dtype), spatial_shapes, locations.to(dtype),
+            weights.to(dtype))
     return output.to(value.dtype)
 
 

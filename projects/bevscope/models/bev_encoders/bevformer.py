@@ -14,6 +14,7 @@ from mmdet.models.layers import LearnedPositionalEncoding
 from mmengine.model import BaseModule, ModuleList
 from torch import Tensor, nn
 
+from .base import BaseBEVEncoder
 from .bev_grid import (align_prev_bev, bev_cell_centres, pillar_points,
                        project_points)
 from .spatial_cross_attention import (SpatialCrossAttention,
@@ -94,7 +95,7 @@ class BEVFormerLayer(BaseModule):
 
 
 @MODELS.register_module()
-class BEVFormerEncoder(BaseModule):
+class BEVFormerEncoder(BaseBEVEncoder):
     """BEVFormer's BEV encoder, written on mmengine / mmcv 2.x.
 
     Learned BEV queries (Hb * Wb, C) with a learned row/column position
@@ -106,6 +107,10 @@ class BEVFormerEncoder(BaseModule):
     ``lidar2img`` into every camera and samples that camera's multi-scale
     features with deformable attention (``mmcv.ops``; compiled op on CUDA,
     PyTorch path on CPU), averaged over the cameras that see the cell.
+
+    Contract (:class:`BaseBEVEncoder`): ``in_channels = out_channels =
+    state_channels = embed_dims``; the state handed to a later frame is the
+    output BEV itself (BEVFormer's ``prev_bev``).
 
     BEV axes: the output ``(B, C, Hb, Wb)`` lies in the keyframe's LiDAR
     frame; column ``j`` runs along +x, row ``i`` along +y, cell centre
@@ -151,23 +156,20 @@ class BEVFormerEncoder(BaseModule):
                  feedforward_channels: int = 512,
                  dropout: float = 0.1,
                  init_cfg: OptMultiConfig = None) -> None:
-        super().__init__(init_cfg=init_cfg)
-        if len(pc_range) != 6 or not (pc_range[0] < pc_range[3]
-                                      and pc_range[1] < pc_range[4]
-                                      and pc_range[2] < pc_range[5]):
-            raise ValueError(f'BEVFormerEncoder: pc_range must be [x0, y0, '
-                             f'z0, x1, y1, z1] with x0 < x1, y0 < y1, '
-                             f'z0 < z1, got {pc_range}')
+        super().__init__(
+            in_channels=embed_dims,
+            num_levels=num_levels,
+            out_channels=embed_dims,
+            bev_shape=(bev_h, bev_w),
+            pc_range=pc_range,
+            uses_history=True,
+            state_channels=embed_dims,
+            init_cfg=init_cfg)
         if embed_dims % 2:
             raise ValueError(f'BEVFormerEncoder: embed_dims must be even '
                              f'(row + column position embedding), got '
                              f'{embed_dims}')
         self.embed_dims = embed_dims
-        self.out_channels = embed_dims
-        self.bev_h = bev_h
-        self.bev_w = bev_w
-        self.pc_range = [float(v) for v in pc_range]
-        self.num_levels = num_levels
         self.num_points_in_pillar = num_points_in_pillar
         self.bev_queries = nn.Embedding(bev_h * bev_w, embed_dims)
         self.positional_encoding = LearnedPositionalEncoding(
@@ -194,39 +196,6 @@ class BEVFormerEncoder(BaseModule):
         for module in self.modules():
             if isinstance(module, MultiScaleDeformableAttention):
                 module.init_weights()
-
-    def _check_inputs(self, mlvl_feats: List[Tensor], lidar2img: Tensor,
-                      prev_bev: Optional[Tensor],
-                      curr2prev: Optional[Tensor]) -> None:
-        """Raise a ValueError naming the first malformed input."""
-        if len(mlvl_feats) != self.num_levels:
-            raise ValueError(f'BEVFormerEncoder: mlvl_feats has '
-                             f'{len(mlvl_feats)} levels, num_levels is '
-                             f'{self.num_levels}')
-        batch_cams = tuple(mlvl_feats[0].shape[:2])
-        for level, feat in enumerate(mlvl_feats):
-            if (feat.dim() != 5 or tuple(feat.shape[:2]) != batch_cams
-                    or feat.shape[2] != self.embed_dims):
-                raise ValueError(f'BEVFormerEncoder: mlvl_feats[{level}] '
-                                 f'has shape {tuple(feat.shape)}, expected '
-                                 f'(B, N, {self.embed_dims}, H, W) with '
-                                 f'(B, N) = {batch_cams}')
-        if tuple(lidar2img.shape) != batch_cams + (4, 4):
-            raise ValueError(f'BEVFormerEncoder: lidar2img has shape '
-                             f'{tuple(lidar2img.shape)}, expected '
-                             f'{batch_cams + (4, 4)}')
-        bev_shape = (batch_cams[0], self.embed_dims, self.bev_h, self.bev_w)
-        if prev_bev is not None:
-            if tuple(prev_bev.shape) != bev_shape:
-                raise ValueError(f'BEVFormerEncoder: prev_bev has shape '
-                                 f'{tuple(prev_bev.shape)}, expected '
-                                 f'{bev_shape}')
-            if curr2prev is None or tuple(
-                    curr2prev.shape) != (batch_cams[0], 4, 4):
-                shape = None if curr2prev is None else tuple(curr2prev.shape)
-                raise ValueError(f'BEVFormerEncoder: prev_bev needs '
-                                 f'curr2prev of shape ({batch_cams[0]}, 4, '
-                                 f'4), got {shape}')
 
     def _flatten_feats(self, mlvl_feats: List[Tensor]) -> Dict[str, Tensor]:
         """Cameras onto the batch axis, levels (+ level embedding) joined.
@@ -257,8 +226,8 @@ class BEVFormerEncoder(BaseModule):
                 mlvl_feats: List[Tensor],
                 lidar2img: Tensor,
                 img_shape: Tuple[int, int],
-                prev_bev: Optional[Tensor] = None,
-                curr2prev: Optional[Tensor] = None) -> Tensor:
+                history: Optional[Tensor] = None,
+                curr2prev: Optional[Tensor] = None) -> Dict[str, Tensor]:
         """Build the BEV features of the current frame.
 
         Args:
@@ -267,17 +236,18 @@ class BEVFormerEncoder(BaseModule):
             lidar2img (Tensor): ``lidar2img``, (B, N, 4, 4), keyframe LiDAR
                 frame -> pixels of the network input.
             img_shape (tuple[int, int]): ``(H, W)`` of the network input.
-            prev_bev (Tensor, optional): (B, C, Hb, Wb) BEV of the previous
+            history (Tensor, optional): (B, C, Hb, Wb) BEV of an earlier
                 frame in its own LiDAR frame. Defaults to None (the queries
                 attend to themselves).
             curr2prev (Tensor, optional): ``curr2prev``, (B, 4, 4), current
-                LiDAR frame -> previous LiDAR frame; required with prev_bev.
-                Defaults to None.
+                LiDAR frame -> the history's LiDAR frame; required with
+                history. Defaults to None.
 
         Returns:
-            Tensor: (B, C, Hb, Wb) BEV features.
+            dict[str, Tensor]: ``bev`` (B, C, Hb, Wb) BEV features and
+            ``state``, the same tensor (the next frame's history).
         """
-        self._check_inputs(mlvl_feats, lidar2img, prev_bev, curr2prev)
+        self.check_inputs(mlvl_feats, lidar2img, history, curr2prev)
         batch, num_cams = mlvl_feats[0].shape[:2]
         device = mlvl_feats[0].device
         num_query = self.bev_h * self.bev_w
@@ -288,8 +258,9 @@ class BEVFormerEncoder(BaseModule):
         img['cam_queries'] = select_camera_queries(
             proj['ref'].view(batch, num_cams, num_query, -1, 2),
             proj['valid'].view(batch, num_cams, num_query, -1))
-        if prev_bev is not None:
-            prev_bev = align_prev_bev(prev_bev, curr2prev, self.pc_range)
+        prev_bev = None
+        if history is not None:
+            prev_bev = align_prev_bev(history, curr2prev, self.pc_range)
             prev_bev = prev_bev['bev'].flatten(2).transpose(1, 2)
         ref_2d = bev_cell_centres(self.bev_h, self.bev_w, (0, 0, 0, 1, 1, 1),
                                   device)[..., :2].view(-1, 2)
@@ -300,5 +271,6 @@ class BEVFormerEncoder(BaseModule):
         for layer in self.layers:
             query = layer(query, pos, prev_bev, ref_2d,
                           (self.bev_h, self.bev_w), img)
-        return query.transpose(1, 2).reshape(batch, self.embed_dims,
-                                             self.bev_h, self.bev_w)
+        bev = query.transpose(1, 2).reshape(batch, self.embed_dims, self.bev_h,
+                                            self.bev_w)
+        return dict(bev=bev, state=bev)

@@ -59,12 +59,28 @@ class DepthConsistencyLoss(nn.Module):
     """Depths of overlapping cameras must agree (MCDP), both directions.
 
     For each pair (i, j) and each pixel of camera i: back-project with
-    ``D_i``, move the point into camera j with the extrinsics, and compare
-    its depth there with ``D_j`` sampled bilinearly at its pixel, where the
-    point is in front of camera j, inside its image and both depths are
-    positive: ``mean |D_i->j - D_j|`` in metres over all such pixels of all
-    directed pairs. No ground-truth rescaling. Occlusions between the two
-    views are not modelled.
+    ``D_i``, move the point into camera j with each camera's own pose
+    (``ego2global @ cam2ego``, as the spatial warp does; the extrinsics
+    alone without ``ego2global``) and compare its depth ``z`` there with
+    ``D_j`` sampled bilinearly at its pixel, by the scale-invariant
+    relative difference ``|z - D_j| / (z + D_j)`` (in [0, 1)). An absolute
+    difference in metres would reward shrinking the scene: it falls with
+    the depths' scale. Counted where the point lands in front of camera j
+    and inside its image, and left out:
+
+    - near the depth cap (``D_i``, ``z`` or ``D_j`` at or above
+      ``cap_ratio`` of ``max_depth``): sky and far background, where a
+      capped depth says nothing;
+    - occluded: the point of camera i lies clearly behind what camera j
+      sees (``z > (1 + occlusion) * D_j``), so j sees something else
+      there. The opposite case (``D_j`` too far) is counted, and a depth
+      of j that is too near is caught by the direction j -> i;
+    - depth edges of camera j (a depth ratio above ``1 + occlusion``
+      within the 3x3 pixels around the sampled one), where the bilinear
+      sample blends two surfaces.
+
+    The mean over all counted pixels of all directed pairs; no
+    ground-truth rescaling.
 
     Args:
         loss_weight (float): Multiplies the loss (paper: 1e-4).
@@ -72,20 +88,53 @@ class DepthConsistencyLoss(nn.Module):
         pairs (list[tuple[int, int]], optional): Unordered camera index
             pairs; both directions are used. Defaults to None: the ring
             neighbours from the extrinsics (:func:`ring_pairs`).
+        cap_ratio (float): Fraction of ``max_depth`` from which a depth
+            counts as capped, in (0, 1]. Defaults to 0.9.
+        occlusion (float): Relative margin by which ``z`` must exceed
+            ``D_j`` to count as occluded, > 0. Defaults to 0.1.
     """
 
     def __init__(self,
                  loss_weight: float = 1e-4,
-                 pairs: Optional[Pairs] = None) -> None:
+                 pairs: Optional[Pairs] = None,
+                 cap_ratio: float = 0.9,
+                 occlusion: float = 0.1) -> None:
         super().__init__()
+        if not 0 < cap_ratio <= 1:
+            raise ValueError(f'DepthConsistencyLoss: cap_ratio must lie in '
+                             f'(0, 1], got {cap_ratio}')
+        if occlusion <= 0:
+            raise ValueError(f'DepthConsistencyLoss: occlusion must be > 0, '
+                             f'got {occlusion}')
         self.loss_weight = loss_weight
         self.pairs = None if pairs is None else [tuple(p) for p in pairs]
+        self.cap_ratio = cap_ratio
+        self.occlusion = occlusion
+
+    def _depth_edges(self, depth: Tensor, grid: Tensor) -> Tensor:
+        """Where bilinear sampling of ``depth`` would blend two surfaces.
+
+        Args:
+            depth (Tensor): (M, 1, H, W) depth of camera j.
+            grid (Tensor): (M, H, W, 2) ``grid_sample`` positions.
+
+        Returns:
+            Tensor: (M, 1, H, W) bool, the nearest pixel's 3x3
+            neighbourhood spans a depth ratio above ``1 + occlusion``.
+        """
+        high = F.max_pool2d(depth, 3, stride=1, padding=1)
+        low = -F.max_pool2d(-depth, 3, stride=1, padding=1)
+        edges = (high > (1 + self.occlusion) * low).to(depth.dtype)
+        return F.grid_sample(
+            edges, grid, mode='nearest', align_corners=False) > 0
 
     def forward(
         self,
         depth: Tensor,
         cam2img: Tensor,
         cam2ego: Tensor,
+        ego2global: Optional[Tensor] = None,
+        max_depth: Optional[Union[float, Tensor]] = None,
         pairs: Optional[Pairs] = None,
         return_map: bool = False
     ) -> Union[Tensor, Tuple[Tensor, Dict[str, Union[Tensor, List]]]]:
@@ -94,23 +143,33 @@ class DepthConsistencyLoss(nn.Module):
         Args:
             depth (Tensor): (B, N, 1, H, W) predicted depth, metres.
             cam2img (Tensor): (B, N, 4, 4) intrinsics at resolution (H, W).
-            cam2ego (Tensor): (B, N, 4, 4) camera -> ego, same timestamp
-                for all cameras.
+            cam2ego (Tensor): (B, N, 4, 4) camera -> ego.
+            ego2global (Tensor, optional): (B, N, 4, 4) each camera's ego
+                pose at its own timestamp. Defaults to None (one ego pose
+                for all cameras: the extrinsics alone).
+            max_depth (float | Tensor, optional): The depth cap, a float or
+                (B, N) per camera (focal-normalised depth caps each camera
+                at its own metric depth). Defaults to None (no cap).
             pairs (list[tuple[int, int]], optional): Overrides the pairs of
                 the constructor. Defaults to None.
-            return_map (bool): Also return ``error`` and ``valid``
-                (B, P, 1, H, W) in camera i's pixels and the directed
-                ``pairs`` (i, j) they belong to. Defaults to False.
+            return_map (bool): Also return ``error``, ``valid`` and
+                ``occluded`` (B, P, 1, H, W) in camera i's pixels and the
+                directed ``pairs`` (i, j) they belong to. Defaults to False.
 
         Returns:
             Tensor | tuple: Scalar loss times ``loss_weight`` [, maps].
         """
         b, n, _, h, w = depth.shape
-        if cam2img.shape != (b, n, 4, 4) or cam2ego.shape != (b, n, 4, 4):
-            raise ValueError(
-                f'DepthConsistencyLoss: cam2img and cam2ego must be '
-                f'({b}, {n}, 4, 4) like depth {tuple(depth.shape)}, got '
-                f'{tuple(cam2img.shape)} and {tuple(cam2ego.shape)}')
+        shapes = dict(cam2img=cam2img, cam2ego=cam2ego, ego2global=ego2global)
+        bad = {
+            k: tuple(v.shape)
+            for k, v in shapes.items()
+            if v is not None and v.shape != (b, n, 4, 4)
+        }
+        if bad:
+            raise ValueError(f'DepthConsistencyLoss: cam2img, cam2ego and '
+                             f'ego2global must be ({b}, {n}, 4, 4) like '
+                             f'depth {tuple(depth.shape)}, got {bad}')
         pairs = pairs if pairs is not None else self.pairs
         if pairs is None:
             pairs = ring_pairs(cam2ego[0])
@@ -129,6 +188,8 @@ class DepthConsistencyLoss(nn.Module):
         with no_autocast(depth):
             depth32 = at_least_fp32(depth)
             K, E = at_least_fp32(cam2img), at_least_fp32(cam2ego)
+            if ego2global is not None:
+                E = at_least_fp32(ego2global) @ E
             depth_i = depth32[:, src].reshape(b * k, 1, h, w)
             depth_j = depth32[:, dst].reshape(b * k, 1, h, w)
             T_j_from_i = inverse(E[:, dst]) @ E[:, src]
@@ -141,7 +202,18 @@ class DepthConsistencyLoss(nn.Module):
             z = moved['depth'].reshape(b * k, 1, h, w)
             inside = (grid.abs() <= 1).all(-1).unsqueeze(1)
             valid = inside & (z > 0) & (sampled > 0) & (depth_i > 0)
-            error = (z - sampled).abs()
+            if max_depth is not None:
+                cap = self.cap_ratio * torch.as_tensor(
+                    max_depth, dtype=depth32.dtype,
+                    device=depth.device).expand(b, n)
+                cap_i = cap[:, src].reshape(b * k, 1, 1, 1)
+                cap_j = cap[:, dst].reshape(b * k, 1, 1, 1)
+                valid &= (depth_i < cap_i) & (z < cap_j) & (sampled < cap_j)
+            valid &= ~self._depth_edges(depth_j.detach(), grid)
+            occluded = valid & (z > (1 + self.occlusion) * sampled)
+            valid &= ~occluded
+            # z + sampled > 0 where valid; elsewhere the value is masked
+            error = (z - sampled).abs() / (z + sampled).clamp(min=1e-6)
             loss = self.loss_weight * masked_mean(error, valid)
         if not return_map:
             return loss
@@ -149,4 +221,5 @@ class DepthConsistencyLoss(nn.Module):
             error=torch.where(valid, error,
                               torch.zeros_like(error)).reshape(b, k, 1, h, w),
             valid=valid.reshape(b, k, 1, h, w),
+            occluded=occluded.reshape(b, k, 1, h, w),
             pairs=directed)

@@ -12,6 +12,7 @@ import torch
 import torch.nn.functional as F
 from mmdet3d.registry import MODELS
 from torch import Tensor, nn
+from torch.autograd.function import FunctionCtx, once_differentiable
 
 from ..geometry import at_least_fp32, no_autocast
 from .utils import masked_mean
@@ -20,13 +21,133 @@ MultiScale = Union[Tensor, Sequence[Tensor]]
 LossOutput = Union[Tensor, Tuple[Tensor, Dict[str, MultiScale]]]
 
 
+def _pad_reflect(t: Tensor) -> Tensor:
+    """Reflection-pad the last two dims of a (..., H, W) tensor by one."""
+    lead, (h, w) = t.shape[:-2], t.shape[-2:]
+    padded = F.pad(t.reshape(-1, h, w), (1, 1, 1, 1), mode='reflect')
+    return padded.view(*lead, h + 2, w + 2)
+
+
+def _window_sum(t: Tensor, dim: int) -> Tensor:
+    """Sums of the windows of three along ``dim`` (size n -> n - 2)."""
+    n = t.shape[dim] - 2
+    out = t.narrow(dim, 0, n) + t.narrow(dim, 1, n)
+    return out.add_(t.narrow(dim, 2, n))
+
+
+def _window_diffs(t: Tensor, dim: int) -> Tuple[Tensor, Tensor, Tensor]:
+    """``(b - a, c - b, c - a)`` of every window ``(a, b, c)`` along dim."""
+    n = t.shape[dim] - 1
+    step = t.narrow(dim, 1, n) - t.narrow(dim, 0, n)
+    first, second = step.narrow(dim, 0, n - 1), step.narrow(dim, 1, n - 1)
+    return first, second, first + second
+
+
+def _pair_sum(dx: Tuple[Tensor, ...], dy: Tuple[Tensor, ...]) -> Tensor:
+    """Sum over a window's three pairs of the products of differences.
+
+    For windows of three, ``sum_k (x_k - mean x) (y_k - mean y)`` is this
+    sum over 3: the centred co-moment without the cancellation of
+    ``E[xy] - E[x] E[y]``.
+    """
+    out = dx[0] * dy[0]
+    out.addcmul_(dx[1], dy[1])
+    return out.addcmul_(dx[2], dy[2])
+
+
+def _box_sum_adjoint(g: Tensor) -> Tensor:
+    """Adjoint of ``t -> 3x3 window sums of reflect_pad(t)``.
+
+    Args:
+        g (Tensor): (..., H, W) gradient of the window sums.
+
+    Returns:
+        Tensor: (..., H, W) gradient of ``t`` (a strided view).
+    """
+    full = _window_sum(_window_sum(F.pad(g, (2, 2, 2, 2)), -2), -1)
+    # Padded row 0 is a copy of row 1 of t (padded index 2), row H + 1 a
+    # copy of row H - 2 (padded index H - 1); columns alike.
+    full[..., 2, :] += full[..., 0, :]
+    full[..., -3, :] += full[..., -1, :]
+    full[..., 2] += full[..., 0]
+    full[..., -3] += full[..., -1]
+    return full[..., 1:-1, 1:-1]
+
+
+class _SSIMFunction(torch.autograd.Function):
+    """SSIM with a hand-written backward through the window statistics."""
+
+    @staticmethod
+    def forward(ctx: FunctionCtx, x: Tensor, y: Tensor, c1: float,
+                c2: float) -> Tensor:
+        terms = SSIM.terms(x, y, c1, c2)
+        ssim = terms['ssim']
+        grad_x, grad_y = ctx.needs_input_grad[:2]
+        # dS/dmu_x = 18 S (Sy (1/a - 1/b) - Sx (1/c - 1/d)),
+        # dS/dE[xx] = -81 S / d, dS/dE[xy] = 162 S / b in the units of
+        # SSIM.terms; the 1/9 of each window mean moves to the adjoint.
+        # b = 2 Cxy + 81 c2 crosses zero where x and y are anti-correlated,
+        # so S / a and S / b are taken as b / (c d) and a / (c d): never a
+        # division by a or b (1 / b is inf where b == 0, and inf * S = NaN).
+        # c and d are bounded below by 81 c1 and 81 c2.
+        inv_cd = (terms['c'] * terms['d']).reciprocal_()
+        s_a = terms['b'] * inv_cd
+        s_b = terms['a'] * inv_cd
+        lum = s_a.sub_(s_b)
+        con = ssim / terms['c'] - ssim / terms['d']
+        q_mean_x = q_mean_y = None
+        if grad_x:
+            q_mean_x = (terms['sum_y'] * lum).sub_(terms['sum_x'] * con)
+            q_mean_x.mul_(2)
+        if grad_y:
+            q_mean_y = (terms['sum_x'] * lum).sub_(terms['sum_y'] * con)
+            q_mean_y.mul_(2)
+        q_sq = (ssim / terms['d']).mul_(18)
+        q_xy = (terms['a'] * inv_cd).mul_(18)
+        ctx.save_for_backward(x, y, q_mean_x, q_mean_y, q_sq, q_xy)
+        return ssim
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx: FunctionCtx,
+                 grad: Tensor) -> Tuple[Optional[Tensor], ...]:
+        x, y, q_mean_x, q_mean_y, q_sq, q_xy = ctx.saved_tensors
+        r_sq = _box_sum_adjoint(grad * q_sq)
+        r_xy = _box_sum_adjoint(grad * q_xy)
+        grads = []
+        for own, other, q_mean in ((x, y, q_mean_x), (y, x, q_mean_y)):
+            if q_mean is None:
+                grads.append(None)
+                continue
+            g = _box_sum_adjoint(grad * q_mean).addcmul(own, r_sq, value=-1)
+            g.addcmul_(other, r_xy)
+            grads.append(_sum_to(g, own.shape))
+        return grads[0], grads[1], None, None
+
+
+def _sum_to(t: Tensor, shape: torch.Size) -> Tensor:
+    """Sum a broadcast gradient back to ``shape``."""
+    lead = t.dim() - len(shape)
+    dims = list(range(lead)) + [
+        lead + i
+        for i, s in enumerate(shape) if s == 1 and t.shape[lead + i] != 1
+    ]
+    return t.sum(dims, keepdim=True).view(shape) if dims else t
+
+
 class SSIM(nn.Module):
     """Per-pixel structural similarity, 3x3 box window, reflection padding.
 
-    The five local means mu_x, mu_y, E[x^2], E[y^2], E[xy] come from ONE
-    ``avg_pool2d`` over the channel-stacked reflection-padded
-    ``[x, y, x*x, y*y, x*y]`` (one pooling kernel instead of five; padding
-    commutes with the products, so x and y are padded once each).
+    x and y broadcast (e.g. S sources (B, S, C, H, W) against their target
+    (B, 1, C, H, W)); the statistics of each input are computed on its own
+    shape, so a target's once for all its sources. The window statistics
+    are separable (rows of three, then three rows) and centred: the
+    variances and the covariance come from differences inside the window
+    (combined across rows with Chan's formula), not from
+    ``E[x^2] - E[x]^2``, which loses up to ~6e-4 of SSIM to float32
+    cancellation in bright flat regions (here: within 6e-7 of float64).
+    With gradient, the backward is written by hand (adjoints of three window
+    sums per input that needs one; three saved maps).
 
     Args:
         c1 (float): Stabiliser of the luminance term. Defaults to 0.01 ** 2.
@@ -39,26 +160,48 @@ class SSIM(nn.Module):
         self.c1 = c1
         self.c2 = c2
 
-    def local_means(self, x: Tensor, y: Tensor) -> Tuple[Tensor, ...]:
-        """3x3 means of x, y, x*x, y*y and x*y in one pooling pass.
+    @staticmethod
+    def terms(x: Tensor, y: Tensor, c1: float, c2: float) -> Dict[str, Tensor]:
+        """SSIM and its four factors, in units of the window sums.
+
+        With window sums ``Sx = 9 mu_x`` and centred sums ``Vx = 81 var_x``,
+        ``Cxy = 81 cov``: ``a = 2 Sx Sy + 81 c1``, ``b = 2 Cxy + 81 c2``,
+        ``c = Sx^2 + Sy^2 + 81 c1``, ``d = Vx + Vy + 81 c2`` and
+        ``SSIM = a b / (c d)`` (the factors 81 cancel).
 
         Args:
-            x (Tensor): (M, C, H, W) image.
-            y (Tensor): (M, C, H, W) image.
+            x (Tensor): (..., H, W) image, broadcastable with ``y``.
+            y (Tensor): (..., H, W) image.
+            c1 (float): Luminance stabiliser.
+            c2 (float): Contrast-structure stabiliser.
 
         Returns:
-            tuple[Tensor]: mu_x, mu_y, E[x^2], E[y^2], E[xy], each
-            (M, C, H, W).
+            dict[str, Tensor]: ``ssim``, ``a``, ``b``, ``c``, ``d`` of the
+            broadcast shape, ``sum_x`` and ``sum_y`` of their inputs'.
         """
-        x = F.pad(x, (1, 1, 1, 1), mode='reflect')
-        y = F.pad(y, (1, 1, 1, 1), mode='reflect')
-        stacked = torch.cat([x, y, x * x, y * y, x * y], dim=1)
-        mu_x, mu_y, e_xx, e_yy, e_xy = F.avg_pool2d(
-            stacked, 3, stride=1).chunk(
-                5, dim=1)
-        # Copies, so that autograd keeps these two alive for backward, not
-        # the whole five-mean tensor they would be views of.
-        return mu_x.clone(), mu_y.clone(), e_xx, e_yy, e_xy
+        stats = []
+        for img in (x, y):
+            padded = _pad_reflect(img)
+            diffs = _window_diffs(padded, -1)
+            row_sum = _window_sum(padded, -1)
+            stats.append((row_sum, diffs, _window_diffs(row_sum, -2)))
+        (row_x, dx, rdx), (row_y, dy, rdy) = stats
+
+        def centred(row_pair: Tensor, sum_pair: Tensor) -> Tensor:
+            # 81 * co-moment: 3 x (rows' own, 3 x smaller) + between rows
+            return _window_sum(row_pair, -2).mul_(3).add_(sum_pair)
+
+        var = (
+            centred(_pair_sum(dx, dx), _pair_sum(rdx, rdx)) +
+            centred(_pair_sum(dy, dy), _pair_sum(rdy, rdy)))
+        cov = centred(_pair_sum(dx, dy), _pair_sum(rdx, rdy))
+        sum_x, sum_y = _window_sum(row_x, -2), _window_sum(row_y, -2)
+        a = (sum_x * sum_y).mul_(2).add_(81 * c1)
+        b = cov.mul_(2).add_(81 * c2)
+        c = (sum_x * sum_x + sum_y * sum_y).add_(81 * c1)
+        d = var.add_(81 * c2)
+        ssim = (a * b).div_(c * d)
+        return dict(ssim=ssim, a=a, b=b, c=c, d=d, sum_x=sum_x, sum_y=sum_y)
 
     def forward(self, x: Tensor, y: Tensor) -> Tensor:
         """Compute the SSIM map.
@@ -68,17 +211,13 @@ class SSIM(nn.Module):
             y (Tensor): (..., C, H, W) image.
 
         Returns:
-            Tensor: (..., C, H, W) SSIM in [-1, 1], 1 for identical windows.
+            Tensor: SSIM in [-1, 1] of the broadcast shape of x and y, 1 for
+            identical windows.
         """
-        x, y = torch.broadcast_tensors(x, y)
-        c, h, w = x.shape[-3:]
-        mu_x, mu_y, e_xx, e_yy, e_xy = self.local_means(
-            x.reshape(-1, c, h, w), y.reshape(-1, c, h, w))
-        mu_xy = mu_x * mu_y
-        mu_sq = mu_x * mu_x + mu_y * mu_y
-        num = (2 * mu_xy + self.c1) * (2 * (e_xy - mu_xy) + self.c2)
-        den = (mu_sq + self.c1) * (e_xx + e_yy - mu_sq + self.c2)
-        return (num / den).reshape(x.shape)
+        if torch.is_grad_enabled() and (x.requires_grad or y.requires_grad):
+            return _SSIMFunction.apply(x, y, self.c1, self.c2)
+        with torch.no_grad():
+            return self.terms(x, y, self.c1, self.c2)['ssim']
 
 
 def min_reprojection(
@@ -163,6 +302,9 @@ class PhotometricLoss(nn.Module):
                  automask: bool = True,
                  loss_weight: float = 1.0) -> None:
         super().__init__()
+        if not 0 <= alpha <= 1:
+            raise ValueError(f'{type(self).__name__}: alpha must lie in '
+                             f'[0, 1], got {alpha}')
         self.alpha = alpha
         self.automask = automask
         self.loss_weight = loss_weight
@@ -214,13 +356,19 @@ class PhotometricLoss(nn.Module):
             ``index``, ``counted``, ``automask`` (lists over scales when
             ``warped`` is a list), see :func:`min_reprojection`.
         """
-        return self._forward(target, warped, valid, identity, None, return_map)
+        return self._forward(target, warped, valid,
+                             identity if self.automask else None, None, None,
+                             return_map)
 
     def _forward(self, target: Tensor, warped: MultiScale,
                  valid: Optional[MultiScale], identity: Optional[Tensor],
-                 sources_raw: Optional[Tensor],
+                 adjacent: Optional[Tensor], source_frames: Optional[Tensor],
                  return_map: bool) -> LossOutput:
-        """Shared body of the plain and the adaptive loss."""
+        """Shared body of the plain and the adaptive loss.
+
+        ``identity`` are the automasking candidates (None: no automasking),
+        ``adjacent`` the frames of the adaptive weight (None: unweighted).
+        """
         scales = list(warped) if isinstance(warped,
                                             (list, tuple)) else [warped]
         valids = _as_list(valid, len(scales), 'valid')
@@ -231,22 +379,23 @@ class PhotometricLoss(nn.Module):
             _check('valid', valid_s, (b, warped_s.shape[1], 1, h, w),
                    '(B, S, 1, H, W) like warped')
         _check('identity', identity, (b, None, 3, h, w), '(B, S_id, 3, H, W)')
-        if not self.automask:
-            identity = None
+        _check('identity', adjacent, (b, None, 3, h, w), '(B, S_t, 3, H, W)')
         with no_autocast(target):
             target = at_least_fp32(target)
-            id_err = None
+            id_err = adj_err = None
             if identity is not None:
                 id_err = self.error(at_least_fp32(identity), target)
-            weights = self.candidate_weights(target, sources_raw, id_err)
+            if adjacent is not None:
+                adj_err = id_err if adjacent is identity else self.error(
+                    at_least_fp32(adjacent), target)
             losses, maps = [], []
             for warped_s, valid_s in zip(scales, valids):
                 pe = self.error(at_least_fp32(warped_s), target)['pe']
                 result = min_reprojection(
                     pe, valid_s, None if id_err is None else id_err['pe'])
-                if weights is not None:
-                    result['weight'] = weights.gather(
-                        1, result['index'].unsqueeze(1)).squeeze(1)
+                if adj_err is not None:
+                    result['weight'] = self.pixel_weight(
+                        pe, valid_s, adj_err, source_frames)
                     result['loss'] = result['loss'] * result['weight']
                 losses.append(masked_mean(result['loss'], result['counted']))
                 maps.append(result)
@@ -258,38 +407,29 @@ class PhotometricLoss(nn.Module):
             merged = {k: v[0] for k, v in merged.items()}
         return loss, merged
 
-    def candidate_weights(
-            self, target: Tensor, sources_raw: Optional[Tensor],
-            id_err: Optional[Dict[str, Tensor]]) -> Optional[Tensor]:
-        """Per-candidate pixel weights of the minimum; None: unweighted.
-
-        Args:
-            target (Tensor): (B, 3, H, W) raw target.
-            sources_raw (Tensor, optional): (B, S, 3, H, W) raw sources.
-            id_err (dict, optional): :meth:`error` of the automasking
-                sources, ``pe`` and ``ssim`` (B, S_id, 1, H, W).
-
-        Returns:
-            Tensor, optional: (B, S_id + S, 1, H, W) weights.
-        """
-        return None
-
 
 @MODELS.register_module()
 class AdaptivePhotometricLoss(PhotometricLoss):
     """Adaptive photometric loss (paper Eq. 7): ``(1 - S) * L_p``.
 
-    ``S`` is the per-pixel SSIM (channel mean, clamped to [0, 1], no
-    gradient) between the raw target and the raw source that attains the
-    per-pixel minimum of ``L_p`` (for an unwarped automasking candidate,
-    that unwarped source). Static regions, where target and source agree
-    already, get a small weight; changing ones (moving objects) a large one.
-    The paper's prose argues the opposite, hence ``weight='ssim'``.
+    Eq. 7 defines ``S`` as the per-pixel SSIM of the adjacent frames
+    ``I_i^t, I_i^s`` of one camera i: the raw target and a raw (unwarped)
+    adjacent frame of the same camera, channel mean, clamped to [0, 1], no
+    gradient. Read per pixel (DESIGN "Losses"): ``s`` is the adjacent
+    frame whose candidates (its warp, and its unwarped copy with
+    automasking) attain the lowest error among the same camera's temporal
+    candidates, and ``1 - S_s`` multiplies the pixel's loss whichever
+    candidate wins it, a neighbour camera's view included. ``S`` is never
+    taken between two cameras: the same pixel coordinates of two cameras
+    show unrelated content. Static regions, where the frames agree
+    already, get a small weight; changing ones (moving objects) a large
+    one. The paper's prose argues the opposite (attend less to large
+    changes), hence ``weight='ssim'``.
 
     Args:
         alpha (float): Weight of the SSIM term. Defaults to 0.85.
-        automask (bool): Use the unwarped sources as extra candidates.
-            Defaults to True.
+        automask (bool): Use the unwarped adjacent frames as extra
+            candidates of the minimum. Defaults to True.
         loss_weight (float): Multiplies the loss. Defaults to 1.0.
         weight (str): ``'one_minus_ssim'`` (Eq. 7) or ``'ssim'``.
             Defaults to 'one_minus_ssim'.
@@ -313,7 +453,7 @@ class AdaptivePhotometricLoss(PhotometricLoss):
                 warped: MultiScale,
                 valid: Optional[MultiScale] = None,
                 identity: Optional[Tensor] = None,
-                sources_raw: Optional[Tensor] = None,
+                source_frames: Optional[Sequence[int]] = None,
                 return_map: bool = False) -> LossOutput:
         """Compute the loss.
 
@@ -323,41 +463,74 @@ class AdaptivePhotometricLoss(PhotometricLoss):
                 or one such tensor per scale.
             valid (Tensor | list[Tensor], optional): (B, S, 1, H, W) bool.
                 Defaults to None (all valid).
-            identity (Tensor, optional): (B, S_id, 3, H, W) raw unwarped
-                sources for automasking. Defaults to None.
-            sources_raw (Tensor): (B, S, 3, H, W) the raw (unwarped) sources
-                matching the S warped ones. Required.
+            identity (Tensor): (B, S_t, 3, H, W) the raw (unwarped)
+                adjacent frames of the target's camera: they give ``S``
+                and, with ``automask``, are the automasking candidates.
+                Required.
+            source_frames (Sequence[int], optional): For each of the S
+                warped sources, the index in ``identity`` of the frame it
+                is a warp of, or -1 for another camera's view (spatial,
+                spatio-temporal). Defaults to None: source s is frame s
+                (needs S == S_t).
             return_map (bool): Also return the per-pixel maps (adds
                 ``weight``). Defaults to False.
 
         Returns:
             Tensor | tuple: As :meth:`PhotometricLoss.forward`.
         """
-        if sources_raw is None:
-            raise ValueError('AdaptivePhotometricLoss needs sources_raw '
-                             '(B, S, 3, H, W)')
+        if identity is None:
+            raise ValueError('AdaptivePhotometricLoss needs identity, the '
+                             'raw adjacent frames of the same camera '
+                             '(B, S_t, 3, H, W), for S of Eq. 7')
         first = warped[0] if isinstance(warped, (list, tuple)) else warped
-        _check('sources_raw', sources_raw, first.shape, '(B, S, 3, H, W) '
-               'like warped')
-        return self._forward(target, warped, valid, identity, sources_raw,
-                             return_map)
+        num_src, num_adj = first.shape[1], identity.shape[1]
+        if source_frames is None:
+            if num_src != num_adj:
+                raise ValueError(f'AdaptivePhotometricLoss: {num_src} warped '
+                                 f'sources and {num_adj} adjacent frames; '
+                                 f'give source_frames')
+            source_frames = range(num_src)
+        frames = torch.as_tensor(
+            list(source_frames), dtype=torch.long, device=first.device)
+        known = (frames >= -1) & (frames < num_adj)
+        if frames.shape != (num_src, ) or not known.all():
+            raise ValueError(f'AdaptivePhotometricLoss: source_frames must '
+                             f'give each of the {num_src} warped sources an '
+                             f'adjacent frame in [0, {num_adj}) or -1, got '
+                             f'{frames.tolist()}')
+        return self._forward(target, warped, valid,
+                             identity if self.automask else None, identity,
+                             frames, return_map)
 
     @torch.no_grad()
-    def candidate_weights(self, target: Tensor, sources_raw: Tensor,
-                          id_err: Optional[Dict[str, Tensor]]) -> Tensor:
-        """Weights of every candidate in ``cat([identity, warped])`` order.
+    def pixel_weight(self, pe: Tensor, valid: Optional[Tensor],
+                     adj_err: Dict[str, Tensor], frames: Tensor) -> Tensor:
+        """``1 - S`` (or ``S``) of the best adjacent frame of each pixel.
 
         Args:
-            target (Tensor): (B, 3, H, W) raw target.
-            sources_raw (Tensor): (B, S, 3, H, W) raw sources.
-            id_err (dict, optional): :meth:`error` of the automasking
-                sources; its SSIM is that of the unwarped candidates.
+            pe (Tensor): (B, S, 1, H, W) error of the warped sources.
+            valid (Tensor, optional): (B, S, 1, H, W) bool.
+            adj_err (dict): :meth:`error` of the adjacent frames, ``pe``
+                and ``ssim`` (B, S_t, 1, H, W).
+            frames (Tensor): (S, ) long, the adjacent frame of each warped
+                source, -1 for another camera's view.
 
         Returns:
-            Tensor: (B, S_id + S, 1, H, W) weights in [0, 1], no gradient.
+            Tensor: (B, 1, H, W) weights in [0, 1], no gradient.
         """
-        sim = self.error(at_least_fp32(sources_raw), target)['ssim']
-        if id_err is not None:
-            sim = torch.cat([id_err['ssim'], sim], dim=1)
-        sim = sim.clamp(0, 1)
+        if valid is not None:
+            pe = pe.masked_fill(~valid.bool(), float('inf'))
+        best = torch.full_like(adj_err['pe'], float('inf'))
+        temporal = frames >= 0
+        if temporal.any():
+            own = pe[:, temporal]
+            index = frames[temporal].view(1, -1, 1, 1, 1).expand_as(own)
+            best = best.scatter_reduce(1, index, own, 'amin')
+        if self.automask:
+            best = torch.minimum(best, adj_err['pe'])
+        # no valid temporal candidate: the frame that looks most alike
+        best = torch.where(
+            torch.isinf(best).all(1, keepdim=True), adj_err['pe'], best)
+        frame = best.argmin(1, keepdim=True)
+        sim = adj_err['ssim'].gather(1, frame).squeeze(1).clamp(0, 1)
         return 1 - sim if self.weight == 'one_minus_ssim' else sim

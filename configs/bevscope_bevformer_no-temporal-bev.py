@@ -1,0 +1,5 @@
+# Ablation: no temporal BEV. Every BEV is built from the target frame
+# alone; same model, parameters, samples and frames as the parent.
+_base_ = ['./bevscope_bevformer.py']
+
+model = dict(temporal_bev=False)

@@ -1,0 +1,38 @@
+# Paper Table 3 on the synthetic world: the plain photometric loss against
+# the adaptive one in both readings (Eq. 7's 1 - SSIM, the prose's SSIM),
+# on all samples and on the dynamic subset.
+#   python tools/study.py configs/studies/table3_adaptive.py
+_base_ = ['./_base_/synthetic.py']
+
+title = 'Table 3: the adaptive photometric loss'
+runs = [
+    dict(
+        name='plain photometric',
+        config='configs/bevscope_bevformer_synthetic_no-adaptive.py'),
+    dict(
+        name='adaptive, 1 - SSIM (Eq. 7)',
+        config='configs/bevscope_bevformer_synthetic.py'),
+    dict(
+        name='adaptive, SSIM',
+        config='configs/bevscope_bevformer_synthetic_adaptive-ssim.py'),
+]
+claims = [
+    dict(
+        claim='the adaptive loss helps on dynamic scenes (Table 3)',
+        better='adaptive, 1 - SSIM (Eq. 7)',
+        worse='plain photometric',
+        subset='dynamic',
+        metric='abs_rel'),
+    dict(
+        claim='the adaptive loss helps on moving objects (Fig. 7)',
+        better='adaptive, 1 - SSIM (Eq. 7)',
+        worse='plain photometric',
+        subset='moving_objects',
+        metric='abs_rel'),
+    dict(
+        claim='the adaptive loss helps on all samples (Table 1)',
+        better='adaptive, 1 - SSIM (Eq. 7)',
+        worse='plain photometric',
+        subset='',
+        metric='abs_rel'),
+]

@@ -1,0 +1,10 @@
+"""Runner parts: hooks (HOOKS), optimizer wrappers (OPTIM_WRAPPERS), the
+log processor (LOG_PROCESSORS)."""
+from .hooks import BEVScopeBadImageHook, SurroundDepthVisHook
+from .log_processor import LossDigitsLogProcessor
+from .optim_wrapper import BEVScopeAmpOptimWrapper
+
+__all__ = [
+    'SurroundDepthVisHook', 'BEVScopeBadImageHook', 'BEVScopeAmpOptimWrapper',
+    'LossDigitsLogProcessor'
+]

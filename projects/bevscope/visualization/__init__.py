@@ -1,0 +1,15 @@
+"""Pictures and point clouds of surround-view depth (``tools/infer.py``,
+:class:`~projects.bevscope.engine.hooks.SurroundDepthVisHook`)."""
+from .depth_vis import (NUSCENES_LAYOUT, add_title, bev_image, camera_grid,
+                        colour_bar, colour_table, colourise, colourise_depth,
+                        depth_bar, depth_panel, depth_ticks, depth_to_unit,
+                        error_mosaic, surround_mosaic)
+from .point_cloud import (depth_to_points, read_ply, surround_point_cloud,
+                          write_ply)
+
+__all__ = [
+    'NUSCENES_LAYOUT', 'add_title', 'bev_image', 'camera_grid', 'colour_bar',
+    'colour_table', 'colourise', 'colourise_depth', 'depth_bar', 'depth_panel',
+    'depth_ticks', 'depth_to_unit', 'error_mosaic', 'surround_mosaic',
+    'depth_to_points', 'read_ply', 'surround_point_cloud', 'write_ply'
+]

@@ -1,0 +1,478 @@
+"""The temporal history of the BEV encoders, the encoder contract in the
+model, the test-time history cache and the history frame of the dataset."""
+import math
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+from mmdet3d.registry import DATASETS, MODELS
+from mmdet3d.structures import Det3DDataSample
+from mmengine.fileio import dump, load
+from mmengine.registry import init_default_scope
+
+import projects.bevscope  # noqa: F401
+from projects.bevscope.models.geometry import inverse, pose_vec_to_mat
+
+init_default_scope('mmdet3d')
+
+YAWS = (0., 55.)  # two cameras looking ahead and front-left, degrees
+RESNET = dict(type='mmdet.ResNet', depth=18, base_channels=8, norm_eval=False)
+ENCODERS = dict(
+    bevformer=dict(
+        type='BEVFormerEncoder',
+        embed_dims=16,
+        bev_h=8,
+        bev_w=8,
+        pc_range=[-20., -20., -2., 20., 20., 4.],
+        num_layers=1,
+        num_heads=2,
+        num_levels=1,
+        num_points_in_pillar=2,
+        num_points_spatial=2,
+        num_points_temporal=2,
+        feedforward_channels=32,
+        dropout=0.1),
+    bevdet4d=dict(
+        type='BEVDet4DEncoder',
+        in_channels=16,
+        num_levels=1,
+        context_channels=4,
+        depth_bins=(1.0, 41.0, 4.0),
+        bev_h=8,
+        bev_w=8,
+        pc_range=[-20., -20., -2., 20., 20., 4.],
+        bev_backbone=dict(
+            type='SECOND',
+            out_channels=[8, 8],
+            layer_nums=[1, 1],
+            layer_strides=[1, 2]),
+        bev_neck=dict(
+            type='SECONDFPN',
+            in_channels=[8, 8],
+            out_channels=[8, 8],
+            upsample_strides=[1, 2])))
+ENCODERS['bevdet'] = dict(ENCODERS['bevdet4d'], type='BEVDetEncoder')
+
+
+def model_cfg(encoder='bevformer', **kwargs):
+    cfg = dict(
+        type='BEVScope',
+        cam_names=[f'CAM{i}' for i in range(len(YAWS))],
+        backbone=dict(RESNET, out_indices=(0, 1, 2, 3)),
+        img_neck=dict(
+            type='mmdet.FPN', out_channels=16, start_level=3, num_outs=1),
+        bev_encoder=ENCODERS[encoder],
+        depth_head=dict(
+            type='ScopeHead',
+            patch_size=4,
+            grid=(2, 3),
+            num_layers=1,
+            head_dims=8,
+            dec_channels=(4, 8, 8, 16, 16)),
+        pose_net=dict(
+            type='SurroundPoseNet',
+            encoder=dict(RESNET, in_channels=6, out_indices=(3, )),
+            encoder_channels=64,
+            dec_channels=16),
+        photometric_loss=dict(type='AdaptivePhotometricLoss'),
+        smooth_loss=dict(type='SmoothnessLoss', loss_weight=1e-3),
+        sources=('temporal', ),
+        spatial_mode=None,
+        min_depth=0.5,
+        max_depth=40.0)
+    cfg.update(kwargs)
+    return cfg
+
+
+def build(cfg, seed=0):
+    torch.manual_seed(seed)
+    model = MODELS.build(cfg)
+    model.init_weights()
+    return model
+
+
+def cam2ego_rig():
+    mats = []
+    for yaw in map(math.radians, YAWS):
+        z = torch.tensor([math.cos(yaw), math.sin(yaw), 0.])
+        x = torch.tensor([math.sin(yaw), -math.cos(yaw), 0.])
+        mat = torch.eye(4)
+        mat[:3, :3] = torch.stack([x, z.new_tensor([0., 0., -1.]), z], 1)
+        mat[:3, 3] = torch.tensor([z[0], z[1], 1.5])
+        mats.append(mat)
+    return torch.stack(mats)
+
+
+def frame_images(step, h=64, w=64):
+    """Smooth random images of keyframe ``step`` of the scene, (N, 3, H, W).
+    """
+    gen = torch.Generator().manual_seed(1000 + step)
+    raw = torch.rand(len(YAWS), 3, h // 4, w // 4, generator=gen)
+    return F.interpolate(raw, (h, w), mode='bilinear')
+
+
+def make_sample(step,
+                frame_ids=(0, ),
+                history='prev_keyframe',
+                scene='scene-a',
+                history_step=None,
+                h=64,
+                w=64):
+    """One sample of a scene driven at 2 m per keyframe, batch of one.
+
+    The photometric frame f of keyframe ``step`` lies at ``step + f / 6``
+    (12 Hz sweeps); the history frame is keyframe ``history_step``
+    (default ``step - 1``, the target itself at a scene start), with its
+    own images and poses, as the dataset loads it.
+    """
+    if history_step is None:
+        history_step = max(step - 1, 0)
+    times = [step + f / 6 for f in frame_ids]
+    imgs = [frame_images(step, h, w)] + [
+        frame_images(100 * step + 10 + t, h, w) for t in range(1, len(times))
+    ]
+    if history is not None:
+        times.append(history_step)
+        imgs.append(frame_images(history_step, h, w))
+    n, t = len(YAWS), len(times)
+    raw = torch.stack(imgs, 1)[None]
+    mean = torch.tensor([123.675, 116.28, 103.53]).view(3, 1, 1)
+    std = torch.tensor([58.395, 57.12, 57.375]).view(3, 1, 1)
+    K = torch.eye(4)
+    K[0, 0] = K[1, 1] = 0.6 * w
+    K[0, 2], K[1, 2] = (w - 1) / 2, (h - 1) / 2
+    cam2ego = cam2ego_rig()[None, :, None].expand(1, n, t, 4, 4)
+    ego2global = torch.stack([
+        pose_vec_to_mat(
+            torch.tensor([0., 0., 0.05 * s]), torch.tensor([2. * s, 0., 0.]))
+        for s in times
+    ])[None, None].expand(1, n, t, 4, 4).contiguous()
+    lidar2ego = torch.eye(4)
+    lidar2ego[2, 3] = 1.8
+    lidar2ego = lidar2ego[None]
+    lidar_ego2global = ego2global[:, 0, 0]
+    cam2img = K.expand(1, n, t, 4, 4).contiguous()
+    lidar2img = cam2img[:, :, 0] @ inverse(cam2ego[:, :, 0]) @ inverse(
+        ego2global[:, :, 0]) @ (lidar_ego2global @ lidar2ego)[:, None]
+    inputs = dict(
+        imgs=(raw * 255 - mean) / std,
+        imgs_raw=raw,
+        cam2img=cam2img,
+        cam2ego=cam2ego.contiguous(),
+        ego2global=ego2global,
+        lidar2img=lidar2img,
+        lidar2ego=lidar2ego,
+        lidar_ego2global=lidar_ego2global)
+    ids = list(frame_ids) + ([history] if history is not None else [])
+    sample = Det3DDataSample(
+        metainfo=dict(
+            cam_names=[f'CAM{i}' for i in range(n)],
+            frame_ids=ids,
+            token=f'{scene}-{step}',
+            scene_token=scene,
+            frame_idx=step,
+            img_shape=(h, w)))
+    return inputs, [sample]
+
+
+def test_history_frame_feeds_the_bev_only_with_temporal_bev():
+    inputs, samples = make_sample(3, frame_ids=(0, -1, 1))
+    hist, prev = dict(inputs), dict(inputs)
+    hist['imgs'] = inputs['imgs'].clone()
+    hist['imgs'][:, :, 3] = torch.randn_like(hist['imgs'][:, :, 3])
+    prev['imgs'] = inputs['imgs'].clone()
+    prev['imgs'][:, :, 1] = torch.randn_like(prev['imgs'][:, :, 1])
+    for temporal_bev in (True, False):
+        model = build(model_cfg(temporal_bev=temporal_bev)).eval()
+        with torch.no_grad():
+            ref = model._forward(inputs, samples)['disp'][0]
+            out_hist = model._forward(hist, samples)['disp'][0]
+            out_prev = model._forward(prev, samples)['disp'][0]
+        # the photometric frame t-1 never feeds the BEV
+        assert torch.equal(ref, out_prev)
+        if temporal_bev:
+            assert (ref - out_hist).abs().max() > 1e-6
+        else:
+            assert torch.equal(ref, out_hist)
+
+
+@pytest.mark.parametrize('encoder', ['bevformer', 'bevdet4d'])
+def test_history_is_built_in_eval_mode_without_gradient(encoder, monkeypatch):
+    model = build(model_cfg(encoder)).train()
+    inputs, samples = make_sample(3, frame_ids=(0, -1, 1))
+    calls, feats = [], []
+    forward = type(model.bev_encoder).forward
+
+    def encoder_spy(self, *args, **kwargs):
+        calls.append(
+            dict(
+                encoder=self.training,
+                backbone=model.backbone.training,
+                grad=torch.is_grad_enabled(),
+                history=kwargs.get('history',
+                                   args[3] if len(args) > 3 else None)))
+        return forward(self, *args, **kwargs)
+
+    extract = model.extract_feat
+
+    def extract_spy(imgs):
+        feats.append(imgs)
+        return extract(imgs)
+
+    monkeypatch.setattr(type(model.bev_encoder), 'forward', encoder_spy)
+    monkeypatch.setattr(model, 'extract_feat', extract_spy)
+    bn = model.backbone.bn1
+    losses = model.loss(inputs, samples)
+    # the target's features, then the history frame's (index 3 of T); the
+    # encoder runs on the history first
+    assert len(calls) == 2 and len(feats) == 2
+    assert torch.equal(feats[0], inputs['imgs'][:, :, 0])
+    assert torch.equal(feats[1], inputs['imgs'][:, :, 3])
+    assert calls[0] == dict(
+        encoder=False, backbone=False, grad=False, history=None)
+    assert calls[1]['encoder'] and calls[1]['backbone'] and calls[1]['grad']
+    assert calls[1]['history'] is not None
+    assert not calls[1]['history'].requires_grad
+    # flags restored; the history pass left the BatchNorm statistics alone
+    assert all(m.training for m in model.modules())
+    stats = bn.running_mean.clone()
+    changed = dict(inputs)
+    changed['imgs'] = inputs['imgs'].clone()
+    changed['imgs'][:, :, 3] += 3.
+    twin = build(model_cfg(encoder)).train()
+    twin.loss(changed, samples)
+    assert torch.equal(twin.backbone.bn1.running_mean, stats)
+    sum(losses.values()).backward()
+    assert model.bev_encoder.layers[0].ffn.layers[0][0].weight.grad is not \
+        None if encoder == 'bevformer' else \
+        model.bev_encoder.view_transform.depth_net.weight.grad is not None
+
+
+def run_scene(model, steps, scene='scene-a'):
+    """Predict the keyframes ``steps`` in order; the disparities."""
+    out = []
+    with torch.no_grad():
+        for step in steps:
+            inputs, samples = make_sample(step, scene=scene)
+            out.append(model._forward(inputs, samples)['disp'][0])
+    return out
+
+
+def count_history(model, monkeypatch):
+    calls = []
+    compute = model._history_state
+
+    def spy(inputs, index):
+        calls.append(inputs['imgs'].shape[0])
+        return compute(inputs, index)
+
+    monkeypatch.setattr(model, '_history_state', spy)
+    return calls
+
+
+def test_history_cache_gives_the_same_depth_with_one_encoder_pass(monkeypatch):
+    """BEVDet4D's state is its pooled map: cached == recomputed."""
+    cached = build(model_cfg('bevdet4d')).eval()
+    plain = build(model_cfg('bevdet4d', history_cache=False)).eval()
+    calls_cached = count_history(cached, monkeypatch)
+    calls_plain = count_history(plain, monkeypatch)
+    out_cached = run_scene(cached, range(4))
+    out_plain = run_scene(plain, range(4))
+    for a, b in zip(out_cached, out_plain):
+        assert torch.allclose(a, b, atol=1e-5)
+    assert calls_plain == [1, 1, 1, 1]
+    assert calls_cached == [1]  # only at the scene start
+    # the history matters, so equality above is not trivial
+    other = run_scene(plain, [3])[0]
+    inputs, samples = make_sample(3, history_step=1)
+    with torch.no_grad():
+        moved = plain._forward(inputs, samples)['disp'][0]
+    assert (moved - other).abs().max() > 1e-6
+
+
+def test_history_cache_falls_back_at_a_gap_a_new_scene_and_train(monkeypatch):
+    model = build(model_cfg('bevformer')).eval()
+    calls = count_history(model, monkeypatch)
+    run_scene(model, [0, 1, 2])
+    assert calls == [1]
+    run_scene(model, [4])  # frame 3 skipped: recompute
+    assert calls == [1, 1]
+    run_scene(model, [5], scene='scene-b')  # another scene
+    assert calls == [1, 1, 1]
+    run_scene(model, [6], scene='scene-b')
+    assert calls == [1, 1, 1]
+    model.train()
+    model.eval()  # any mode change forgets the cache
+    run_scene(model, [7], scene='scene-b')
+    assert calls == [1, 1, 1, 1]
+    # a sweep as history is no keyframe: never cached
+    model.train().eval()
+    with torch.no_grad():
+        for step in (1, 2):
+            inputs, samples = make_sample(step, history='prev')
+            model._forward(inputs, samples)
+    assert calls == [1, 1, 1, 1, 1, 1]
+
+
+def test_history_cache_in_a_batch_computes_only_the_misses(monkeypatch):
+    model = build(model_cfg('bevdet4d')).eval()
+    calls = count_history(model, monkeypatch)
+    run_scene(model, [0])
+    batch = [make_sample(1), make_sample(4)]
+    inputs = {k: torch.cat([b[0][k] for b in batch]) for k in batch[0][0]}
+    samples = [b[1][0] for b in batch]
+    with torch.no_grad():
+        both = model._forward(inputs, samples)['disp'][0]
+    assert calls == [1, 1]  # sample 1 from the cache, sample 4 computed
+    alone = build(model_cfg('bevdet4d', history_cache=False)).eval()
+    with torch.no_grad():
+        ref = [alone._forward(*b)['disp'][0] for b in batch]
+    assert torch.allclose(both, torch.cat(ref), atol=1e-5)
+
+
+@pytest.mark.parametrize('encoder', ['bevformer', 'bevdet', 'bevdet4d'])
+def test_zero_bev_control_has_the_parameters_and_no_bev_information(encoder):
+    model = build(model_cfg(encoder, zero_bev=True)).eval()
+    full = build(model_cfg(encoder)).eval()
+    assert sum(p.numel()
+               for p in model.parameters()) == sum(p.numel()
+                                                   for p in full.parameters())
+    inputs, samples = make_sample(2)
+    with torch.no_grad():
+        ref = model._forward(inputs, samples)
+        ref_full = full._forward(inputs, samples)['disp'][0]
+        for module in (model.bev_encoder, full.bev_encoder):
+            for param in module.parameters():
+                param.add_(torch.randn_like(param))
+        out = model._forward(inputs, samples)
+        out_full = full._forward(inputs, samples)['disp'][0]
+    assert torch.equal(ref['disp'][0], out['disp'][0])
+    assert (ref_full - out_full).abs().max() > 1e-6
+    # the BEV itself is still given out (for a detection head)
+    assert ref['bev'].shape[-2:] == (8, 8)
+    assert not torch.equal(ref['bev'], out['bev'])
+
+
+@pytest.mark.parametrize('encoder', ['bevformer', 'bevdet', 'bevdet4d'])
+def test_every_encoder_trains_and_predicts_in_the_model(encoder):
+    model = build(model_cfg(encoder, sources=('temporal', )))
+    inputs, samples = make_sample(2, frame_ids=(0, -1, 1))
+    losses = model.loss(inputs, samples)
+    assert all(torch.isfinite(v) for v in losses.values())
+    sum(losses.values()).backward()
+    grads = [p.grad for p in model.bev_encoder.parameters()]
+    assert any(g is not None and g.abs().sum() > 0 for g in grads)
+    model.eval()
+    with torch.no_grad():
+        out = model.predict(*make_sample(2))
+    assert out[0].pred_depth.depth.shape == (len(YAWS), 64, 64)
+
+
+def test_misfit_configs_are_build_errors():
+    with pytest.raises(ValueError, match=r'\[32\] channels.*in_channels=16'):
+        MODELS.build(
+            model_cfg(
+                img_neck=dict(
+                    type='mmdet.FPN',
+                    out_channels=32,
+                    start_level=3,
+                    num_outs=1)))
+    with pytest.raises(ValueError, match='2 feature levels.*num_levels=1'):
+        MODELS.build(
+            model_cfg(
+                img_neck=dict(
+                    type='mmdet.FPN',
+                    out_channels=16,
+                    start_level=2,
+                    num_outs=2)))
+    with pytest.raises(ValueError, match=r'\(8, 8\).*patch_size=3'):
+        MODELS.build(
+            model_cfg(
+                depth_head=dict(model_cfg()['depth_head'], patch_size=3)))
+    with pytest.raises(ValueError, match='zero_bev'):
+        MODELS.build(model_cfg(bev_encoder=None, img_neck=None, zero_bev=True))
+    with pytest.raises(TypeError, match='BaseBEVEncoder'):
+        MODELS.build(
+            model_cfg(
+                bev_encoder=dict(
+                    type='mmdet.FPN',
+                    in_channels=[16],
+                    out_channels=16,
+                    num_outs=1)))
+
+
+def test_batch_with_history_needs_matching_frames():
+    model = build(model_cfg()).eval()
+    inputs, samples = make_sample(1)
+    samples[0].set_metainfo(dict(frame_ids=[0]))  # T = 2 but one id
+    with pytest.raises(ValueError, match='history frame last'):
+        model._forward(inputs, samples)
+
+
+# ----------------------------------------------------------------------
+# the dataset's history frame
+# ----------------------------------------------------------------------
+def dataset(infos, split='val', **kwargs):
+    cfg = dict(
+        type='SurroundDepthDataset',
+        data_root=infos['data_root'],
+        ann_file=infos[split],
+        frame_ids=[0],
+        pipeline=[
+            dict(type='LoadSurroundFrames'),
+            dict(type='PackSurroundInputs')
+        ])
+    cfg.update(kwargs)
+    return DATASETS.build(cfg)
+
+
+def test_dataset_loads_the_previous_keyframe_as_history(synthetic_infos):
+    ds = dataset(synthetic_infos, history_frame='prev_keyframe')
+    infos = [ds.get_data_info(i) for i in range(len(ds))]
+    pairs = [(i, j) for i, a in enumerate(infos) for j, b in enumerate(infos)
+             if a['scene_token'] == b['scene_token']
+             and a['frame_idx'] == b['frame_idx'] + 1]
+    starts = [i for i, a in enumerate(infos) if a['frame_idx'] == 0]
+    assert pairs and starts
+    for i, j in pairs[:2]:
+        cur, prev = ds[i], ds[j]
+        assert cur['data_samples'].metainfo['frame_ids'] == [
+            0, 'prev_keyframe'
+        ]
+        imgs = cur['inputs']['imgs']
+        assert imgs.shape[1] == 2
+        assert torch.equal(imgs[:, 1], prev['inputs']['imgs'][:, 0])
+        np.testing.assert_allclose(
+            cur['data_samples'].metainfo['ego2global'][:, 1],
+            prev['data_samples'].metainfo['ego2global'][:, 0])
+        for cam, img in infos[i]['images'].items():
+            # a keyframe 0.5 s earlier, not the 83 ms sweep
+            gap = img['timestamp'] - img['prev_keyframe']['timestamp']
+            assert 0.4 < gap < 0.6, (cam, gap)
+            assert 0.0 < img['timestamp'] - img['prev']['timestamp'] < 0.15
+    start = ds[starts[0]]
+    assert torch.equal(start['inputs']['imgs'][:, 1],
+                       start['inputs']['imgs'][:, 0])
+
+
+def test_dataset_history_options_and_old_info_files(synthetic_infos, tmp_path):
+    with pytest.raises(ValueError, match='history_frame must be one of'):
+        dataset(synthetic_infos, history_frame='keyframe')
+    sweep = dataset(synthetic_infos, history_frame='prev')
+    info = sweep.get_data_info(1)
+    img = info['images'][sweep.cam_names[0]]
+    assert img['prev']['img_path'] != img['prev_keyframe']['img_path']
+    assert sweep[1]['data_samples'].metainfo['frame_ids'] == [0, 'prev']
+    none = dataset(synthetic_infos)
+    assert none[1]['inputs']['imgs'].shape[1] == 1
+    old = load(synthetic_infos['val'])
+    for entry in old['data_list']:
+        for cam_info in entry['images'].values():
+            cam_info.pop('prev_keyframe')
+    path = tmp_path / 'old_infos.pkl'
+    dump(old, str(path))
+    with pytest.raises(KeyError, match='prev_keyframe.*regenerate'):
+        dataset(
+            dict(synthetic_infos, val=str(path)),
+            history_frame='prev_keyframe')

@@ -1,0 +1,345 @@
+"""tools/infer.py on the generated synthetic world.
+
+A randomly initialised tiny model writes every output (checked for
+existence, size, layout and point count); a model whose prediction is the
+true depth puts its points on the LiDAR returns; bad input is one line and
+writes nothing.
+"""
+import importlib.util
+import json
+import os
+import pickle
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import mmcv
+import numpy as np
+import pytest
+import torch
+from mmdet3d.registry import MODELS
+from mmengine.registry import init_default_scope
+from mmengine.structures import PixelData
+
+from projects.bevscope.models import SurroundDepthDataPreprocessor
+from projects.bevscope.synthetic import load_dense_depth
+from projects.bevscope.utils import load_config
+from projects.bevscope.visualization import colourise_depth, read_ply
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / 'configs' / 'bevscope_bevformer_synthetic.py'
+SIZE = (64, 96)  # network input of the tiny model
+RANGE = (5.0, 80.0)  # the default colour range
+EVAL = (0.1, 80.0)  # the config's evaluation range
+CAMS = [
+    'CAM_FRONT', 'CAM_FRONT_RIGHT', 'CAM_FRONT_LEFT', 'CAM_BACK',
+    'CAM_BACK_LEFT', 'CAM_BACK_RIGHT'
+]
+SAMPLE_FILES = {f'depth_{c}.png'
+                for c in CAMS
+                } | {'mosaic.png', 'points.ply', 'bev.png', 'depth.npz'}
+
+init_default_scope('mmdet3d')
+_spec = importlib.util.spec_from_file_location('bevscope_infer',
+                                               ROOT / 'tools' / 'infer.py')
+infer = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(infer)
+
+TINY = dict(
+    backbone=dict(base_channels=8),
+    img_neck=dict(out_channels=16),
+    bev_encoder=dict(
+        embed_dims=16,
+        bev_h=8,
+        bev_w=8,
+        num_layers=1,
+        num_heads=2,
+        feedforward_channels=32),
+    depth_head=dict(
+        patch_size=4,
+        grid=(2, 3),
+        num_layers=1,
+        head_dims=8,
+        dec_channels=(4, 8, 8, 16, 16)),
+    pose_net=dict(
+        encoder=dict(base_channels=8), encoder_channels=64, dec_channels=16))
+
+
+def tiny_cfg(size=SIZE, **model):
+    """The synthetic config with a tiny model and another input size."""
+    cfg = load_config(str(CONFIG))
+    cfg.merge_from_dict(dict(model=TINY))
+    cfg.merge_from_dict(dict(model=model))
+    dataset = cfg.test_dataloader.dataset
+    dataset.pipeline = [
+        dict(t, size=size) if t.type == 'SurroundResizeCrop' else t
+        for t in dataset.pipeline
+    ]
+    return cfg
+
+
+@pytest.fixture(scope='module')
+def data_root(synthetic_infos, tmp_path_factory):
+    """The synthetic world with its info files beside it (symlinks)."""
+    root = tmp_path_factory.mktemp('infer_root')
+    for folder in (synthetic_infos['data_root'], synthetic_infos['out_dir']):
+        for entry in Path(folder).iterdir():
+            if not (root / entry.name).exists():
+                (root / entry.name).symlink_to(entry)
+    return root
+
+
+@pytest.fixture(scope='module')
+def tiny(tmp_path_factory):
+    """A tiny config file and the checkpoint of its random model."""
+    folder = tmp_path_factory.mktemp('infer_model')
+    cfg = tiny_cfg()
+    cfg.dump(str(folder / 'tiny.py'))
+    torch.manual_seed(0)
+    model = MODELS.build(cfg.model)
+    model.init_weights()
+    torch.save(dict(state_dict=model.state_dict()), folder / 'tiny.pth')
+    return dict(config=str(folder / 'tiny.py'), ckpt=str(folder / 'tiny.pth'))
+
+
+def val_scene(data_root):
+    """Name of the val scene and its sample tokens in time order."""
+    with open(data_root / 'bevscope_infos_val.pkl', 'rb') as f:
+        infos = pickle.load(f)['data_list']
+    with open(data_root / 'v1.0-mini' / 'scene.json') as f:
+        names = {s['token']: s['name'] for s in json.load(f)}
+    scene = infos[0]['scene_token']
+    samples = sorted((i for i in infos if i['scene_token'] == scene),
+                     key=lambda i: i['frame_idx'])
+    return names[scene], [i['token'] for i in samples]
+
+
+def read_rgb(path):
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    assert img is not None, path
+    return img[..., ::-1]
+
+
+def test_every_output_of_a_scene(tiny, data_root, tmp_path, capsys):
+    scene, tokens = val_scene(data_root)
+    out = tmp_path / 'out'
+    written = infer.main([
+        tiny['config'], tiny['ckpt'], '--out',
+        str(out), '--data-root',
+        str(data_root), '--scene', scene, '--batch-size', '3', '--num-workers',
+        '0', '--device', 'cpu'
+    ])
+    printed = capsys.readouterr().out.strip().splitlines()
+    assert printed == written  # one line per file (progress: stderr)
+    assert sorted(p.name
+                  for p in out.iterdir()) == sorted(tokens + [f'{scene}.mp4'])
+    h, w = SIZE
+    for token in tokens:
+        folder = out / token
+        assert {p.name
+                for p in folder.iterdir()} == SAMPLE_FILES | {'error.png'}
+        depth = np.load(folder / 'depth.npz')
+        assert sorted(depth.files) == sorted(CAMS)
+        for cam in CAMS:
+            assert depth[cam].shape == SIZE
+            png = read_rgb(folder / f'depth_{cam}.png')
+            assert png.shape[0] == h and w + 10 < png.shape[1] < 2 * w
+            assert np.array_equal(png[:, :w],
+                                  colourise_depth(depth[cam], RANGE))
+        mosaic = read_rgb(folder / 'mosaic.png')
+        assert mosaic.shape[0] == 4 * h and 3 * w < mosaic.shape[1] < 4 * w
+        # CAM_FRONT in the middle of the first row, its depth below
+        assert np.array_equal(mosaic[2 * h:3 * h, w:2 * w],
+                              colourise_depth(depth['CAM_FRONT'], RANGE))
+        assert np.array_equal(mosaic[3 * h:, 2 * w:3 * w],
+                              colourise_depth(depth['CAM_BACK_RIGHT'], RANGE))
+        xyz, rgb = read_ply(folder / 'points.ply')
+        valid = sum(
+            ((d > EVAL[0]) & (d < EVAL[1])).sum() for d in depth.values())
+        assert len(xyz) == len(rgb) == valid > 0
+        assert read_rgb(folder / 'bev.png').shape == (800, 800, 3)
+        error = read_rgb(folder / 'error.png')
+        assert error.shape[0] == 2 * h and error.shape[1] > 3 * w
+    # the image row shows the network input of CAM_FRONT
+    with open(data_root / 'bevscope_infos_val.pkl', 'rb') as f:
+        info = next(
+            i for i in pickle.load(f)['data_list'] if i['token'] == tokens[0])
+    front = mmcv.imread(
+        str(data_root / info['images']['CAM_FRONT']['img_path']),
+        channel_order='rgb')
+    front = mmcv.imresize(front, (w, h)).astype(int)
+    tile = read_rgb(out / tokens[0] / 'mosaic.png')[h // 2:h, w:2 * w]
+    assert np.abs(tile.astype(int) - front[h // 2:]).max() <= 1
+    video = cv2.VideoCapture(str(out / f'{scene}.mp4'))
+    assert video.get(cv2.CAP_PROP_FRAME_COUNT) == len(tokens)
+    width = mosaic.shape[1] + mosaic.shape[1] % 2  # padded to even
+    assert video.get(cv2.CAP_PROP_FRAME_WIDTH) == width
+
+
+class TrueDepthModel:
+    """Predicts the synthetic world's true depth (network input = image)."""
+
+    def __init__(self, data_root):
+        self.data_root = str(data_root)
+        self.preprocessor = SurroundDepthDataPreprocessor()
+
+    def test_step(self, batch):
+        data = self.preprocessor(batch)
+        for sample in data['data_samples']:
+            depth = np.stack([
+                load_dense_depth(self.data_root, path)
+                for path in sample.metainfo['img_path']
+            ])
+            sample.pred_depth = PixelData(depth=torch.from_numpy(depth))
+        return data['data_samples']
+
+
+def test_true_depth_lands_on_the_lidar_points(data_root, tmp_path):
+    """Points of the true depth map sit at the LiDAR returns (ego frame).
+
+    The LiDAR returns of the keyframe go into each camera with the info
+    file's ``lidar2cam``; where the true depth of the pixel they hit agrees
+    (same surface), the .ply point of that pixel (points in camera order,
+    then row-major over valid pixels) must be the return, taken to the
+    keyframe's ego frame by ``lidar2ego``. Leaving out each camera's own
+    ego pose (cameras fire up to 50 ms before the LiDAR) puts the median
+    error at ~2 % of the distance; pixel rounding alone gives ~0.4 %.
+    """
+    cfg = tiny_cfg(size=(90, 160))  # the fixture's images: no resize
+    out = tmp_path / 'out'
+    args = infer.parse_args([
+        'cfg', 'ckpt', '--out',
+        str(out), '--data-root',
+        str(data_root), '--num-samples', '2', '--num-workers', '0'
+    ])
+    items = infer.dataset_items(cfg, args)
+    infer.run(TrueDepthModel(data_root), items, str(out), args, EVAL)
+    subset = items['dataset']
+    for idx in subset.indices:
+        info = subset.dataset.get_data_info(idx)
+        lidar = Path(info['lidar_points']['lidar_path'])
+        lidar = lidar if lidar.is_absolute() else data_root / lidar
+        pts = np.fromfile(lidar, np.float32).reshape(-1, 5)[:, :3]
+        homo = np.c_[pts.astype(np.float64), np.ones(len(pts))]
+        ego = (homo @ np.array(info['lidar_points']['lidar2ego']).T)[:, :3]
+        xyz, _ = read_ply(out / info['token'] / 'points.ply')
+        errors, offset = [], 0
+        for cam in CAMS:
+            img = info['images'][cam]
+            depth = load_dense_depth(str(data_root), img['img_path'])
+            valid = (depth > EVAL[0]) & (depth < EVAL[1])
+            index = np.full(depth.shape, -1)
+            index[valid] = offset + np.arange(valid.sum())
+            offset += valid.sum()
+            cam_pts = homo @ np.array(img['lidar2cam']).T
+            ahead = cam_pts[:, 2] > 1.0
+            z = cam_pts[ahead, 2]
+            uvw = cam_pts[ahead, :3] @ np.array(img['cam2img'])[:3, :3].T
+            u = np.round(uvw[:, 0] / z).astype(int)
+            v = np.round(uvw[:, 1] / z).astype(int)
+            inside = (u >= 0) & (u < depth.shape[1]) & (v >= 0) & (
+                v < depth.shape[0])
+            u, v, z, target = u[inside], v[inside], z[inside], ego[ahead][
+                inside]
+            same = (np.abs(depth[v, u] - z) < 0.02 * z) & (index[v, u] >= 0)
+            assert same.sum() > 200, cam
+            got = xyz[index[v[same], u[same]]]
+            errors.append(np.linalg.norm(got - target[same], axis=1) / z[same])
+        assert offset == len(xyz)  # as many points as valid pixels
+        errors = np.concatenate(errors)
+        assert np.median(errors) < 0.01
+        assert np.percentile(errors, 90) < 0.03
+
+
+def make_images_folder(data_root, folder, num_frames=2):
+    """Six camera folders of val frames and a nuScenes calibration file."""
+    with open(data_root / 'bevscope_infos_val.pkl', 'rb') as f:
+        infos = pickle.load(f)['data_list'][:num_frames]
+    tables = data_root / 'v1.0-mini'
+    sensors = {
+        s['token']: s['channel']
+        for s in json.loads((tables / 'sensor.json').read_text())
+    }
+    calib = {}
+    for record in json.loads((tables / 'calibrated_sensor.json').read_text()):
+        calib.setdefault(sensors[record['sensor_token']], record)
+    for cam in CAMS:
+        (folder / cam).mkdir(parents=True)
+        for k, info in enumerate(infos):
+            shutil.copy(data_root / info['images'][cam]['img_path'],
+                        folder / cam / f'{k:03d}.jpg')
+    (folder / 'calibration.json').write_text(
+        json.dumps({cam: calib[cam]
+                    for cam in CAMS}))
+    return folder
+
+
+def test_own_camera_folders(tiny, data_root, tmp_path):
+    folder = make_images_folder(data_root, tmp_path / 'mine')
+    out = tmp_path / 'out'
+    infer.main([
+        tiny['config'], tiny['ckpt'], '--out',
+        str(out), '--images',
+        str(folder), '--num-workers', '0'
+    ])
+    assert sorted(p.name
+                  for p in out.iterdir()) == ['frame_000000', 'frame_000001']
+    for frame in out.iterdir():
+        # no ground truth: no error map
+        assert {p.name for p in frame.iterdir()} == SAMPLE_FILES
+        depth = np.load(frame / 'depth.npz')
+        xyz, _ = read_ply(frame / 'points.ply')
+        assert len(xyz) == sum(
+            ((d > EVAL[0]) & (d < EVAL[1])).sum() for d in depth.values())
+    shutil.rmtree(folder / 'CAM_BACK_LEFT')
+    with pytest.raises(SystemExit) as err:
+        infer.main([
+            tiny['config'], tiny['ckpt'], '--out',
+            str(tmp_path / 'out2'), '--images',
+            str(folder)
+        ])
+    assert err.value.code.startswith('error: ')
+    assert 'no folder for camera CAM_BACK_LEFT' in err.value.code
+    assert '\n' not in err.value.code
+    assert not (tmp_path / 'out2').exists()
+
+
+def test_bad_input_is_one_line_and_writes_nothing(tiny, data_root, tmp_path):
+    out = tmp_path / 'out'
+    common = ['--out', str(out), '--data-root', str(data_root)]
+    # the command line: stderr is that one line
+    result = subprocess.run(
+        [
+            sys.executable, 'tools/infer.py', tiny['config'], tiny['ckpt'],
+            '--sample-token', 'nope'
+        ] + common,
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300)
+    assert result.returncode == 1 and result.stdout == ''
+    assert result.stderr.startswith("error: sample token(s) ['nope'] not in")
+    assert result.stderr.count('\n') == 1, result.stderr
+    with pytest.raises(SystemExit) as err:
+        infer.main([tiny['config'], tiny['ckpt'], '--sample-token', 'nope'] +
+                   common)
+    assert "sample token(s) ['nope'] not in" in err.value.code
+    # a checkpoint of the camera-only architecture
+    camera_only = MODELS.build(tiny_cfg(bev_encoder=None, img_neck=None).model)
+    ckpt = tmp_path / 'camera_only.pth'
+    torch.save(dict(state_dict=camera_only.state_dict()), ckpt)
+    with pytest.raises(SystemExit) as err2:
+        infer.main([tiny['config'], str(ckpt)] + common)
+    assert 'another architecture' in err2.value.code
+    assert str(ckpt) in err2.value.code
+    with pytest.raises(SystemExit) as err3:
+        infer.main([tiny['config'], tiny['ckpt'], '--scene', 'scene-9999'] +
+                   common)
+    assert 'scene "scene-9999" not in' in err3.value.code
+    for e in (err, err2, err3):
+        assert e.value.code.startswith('error: ')
+        assert '\n' not in e.value.code
+    assert not out.exists()
+    assert sorted(os.listdir(tmp_path)) == ['camera_only.pth']
