@@ -27,6 +27,7 @@ from projects.bevscope.models import SurroundDepthDataPreprocessor
 from projects.bevscope.synthetic import load_dense_depth
 from projects.bevscope.utils import load_config
 from projects.bevscope.visualization import colourise_depth, read_ply
+import tiny
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / 'configs' / 'bevscope_bevformer_synthetic.py'
@@ -47,24 +48,7 @@ _spec = importlib.util.spec_from_file_location('bevscope_infer',
 infer = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(infer)
 
-TINY = dict(
-    backbone=dict(base_channels=8),
-    img_neck=dict(out_channels=16),
-    bev_encoder=dict(
-        embed_dims=16,
-        bev_h=8,
-        bev_w=8,
-        num_layers=1,
-        num_heads=2,
-        feedforward_channels=32),
-    depth_head=dict(
-        patch_size=4,
-        grid=(2, 3),
-        num_layers=1,
-        head_dims=8,
-        dec_channels=(4, 8, 8, 16, 16)),
-    pose_net=dict(
-        encoder=dict(base_channels=8), encoder_channels=64, dec_channels=16))
+TINY = tiny.synthetic_overrides()
 
 
 def tiny_cfg(size=SIZE, **model):

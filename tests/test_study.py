@@ -227,12 +227,55 @@ def test_finished_runs_are_not_run_again(tiny_study):
     before = json.loads((work_dir / 'results' / 'bev_seed1.json').read_text())
     (work_dir / 'results' / 'bev_seed1.json').unlink()
     printed = run_study(study, '--work-dir', work_dir)
-    assert '3 already finished; 1 to run' in printed
+    assert '3 already finished, 0 reused from other studies; 1 to run' in (
+        printed)
     assert 'run 4 of 4: bev seed 1' in printed
     after = json.loads((work_dir / 'results' / 'bev_seed1.json').read_text())
     assert checkpoint.stat().st_mtime_ns == written
     assert after['iters'] == before['iters']
     assert after['metrics'] == pytest.approx(before['metrics'], rel=1e-6)
+
+
+def test_identical_runs_are_shared_between_studies(tiny_study):
+    """A second study beside the first copies the identical runs (same
+    config, overrides and seed) and trains only what differs; with
+    ``--no-reuse`` nothing is copied."""
+    study, work_dir, _ = tiny_study
+    text = study.read_text()
+    # 'bev' is the same run under another name; 'camera-only' loses its
+    # override, so it is another run and must not be copied
+    other = study.parent / 'other.py'
+    other.write_text(
+        text.replace("name='bev'", "name='bev again'").replace(
+            "cfg_options={'model.photometric_loss.alpha': 0.8}",
+            "cfg_options={'model.photometric_loss.alpha': 0.7}").replace(
+                'better=\'bev\'', 'better=\'bev again\''))
+    assert "name='bev again'" in other.read_text()
+    other_dir = work_dir.parent / 'other'
+    loaded = study_tool.load_study(str(other), str(other_dir))
+    reuse_root = str(work_dir.parent)
+    copied = [
+        spec['run'] for spec in loaded['specs']
+        if study_tool.reuse_result(spec, reuse_root)
+    ]
+    assert copied == ['bev again', 'bev again']
+    for seed in SEEDS:
+        source = json.loads(
+            (work_dir / 'results' / f'bev_seed{seed}.json').read_text())
+        copy = json.loads(
+            (other_dir / 'results' / f'bev_again_seed{seed}.json').read_text())
+        assert copy['run'] == 'bev again' and copy['study'] == 'other'
+        assert copy['metrics'] == source['metrics']
+        assert copy['cfg_options'] == source['cfg_options']
+        assert copy['reused_from'].endswith(f'bev_seed{seed}.json')
+    assert not (other_dir / 'results' / 'camera-only_seed0.json').exists()
+
+    # a third study copies from the original, never from a copy
+    third = study_tool.load_study(str(other), str(work_dir.parent / 'third'))
+    assert study_tool.reuse_result(third['specs'][0], reuse_root)
+    source = json.loads((work_dir.parent / 'third' / 'results' /
+                         'bev_again_seed0.json').read_text())['reused_from']
+    assert source.startswith(('../../out/', '..\\..\\out\\'))
 
 
 def test_changed_settings_are_refused(tiny_study):
@@ -302,3 +345,62 @@ def test_every_study_file_loads(path, monkeypatch):
     assert len(study['specs']) == len(study['runs']) * len(study['seeds'])
     for claim in study['claims']:
         assert claim['better'] != claim['worse']
+
+
+def test_detection_metrics_are_tabulated(tmp_path):
+    """NuScenesMetric's mAP and NDS get a table of their own (mean, std,
+    range over the seeds) and can be claimed on; per-class APs do not."""
+    study_file = tmp_path / 'det.py'
+    study_file.write_text(f"""
+title = 'Detection'
+seeds = [0, 1, 2]
+runs = [
+    dict(name='joint', config={str(ROOT / 'configs' /
+                                   'bevscope_bevformer_det_synthetic.py')!r}),
+    dict(name='det only', config={str(
+        ROOT / 'configs' / 'bevscope_bevformer_det-only_synthetic.py')!r}),
+]
+claims = [
+    dict(claim='joint helps', better='joint', worse='det only',
+         subset='detection', metric='NDS'),
+]
+""")
+    study = study_tool.load_study(str(study_file), str(tmp_path / 'out'))
+    det = 'NuScenes metric/pred_instances_3d_NuScenes/'
+    values = {
+        'joint': ([0.10, 0.14, 0.12], [0.30, 0.34, 0.35]),
+        'det only': ([0.05, 0.09, 0.02], [0.20, 0.25, 0.22]),
+    }
+    for spec in study['specs']:
+        mAP, nds = (v[spec['seed']] for v in values[spec['run']])
+        study_tool._dump_atomic(
+            dict(
+                study_tool._settings(spec),
+                study=spec['study'],
+                run=spec['run'],
+                seed=spec['seed'],
+                iters=2,
+                threads=1,
+                train_seconds=1.0,
+                test_seconds=1.0,
+                cam_names=['CAM_FRONT'],
+                metrics={
+                    'depth/abs_rel': 0.2,
+                    'depth/CAM_FRONT/abs_rel': 0.3,
+                    det + 'mAP': mAP,
+                    det + 'NDS': nds,
+                    det + 'car_AP_dist_1.0': 0.9,
+                }), spec['result'])
+    run_study(study_file, '--work-dir', tmp_path / 'out', '--report-only')
+    parsed = tables((tmp_path / 'out' / 'det.md').read_text())
+    table = parsed['Detection (NuScenesMetric, all classes)']
+    for run, (mAP, nds) in values.items():
+        for name, seeds in (('mAP ↑', mAP), ('NDS ↑', nds)):
+            mean, std, low, high = map(float,
+                                       CELL.match(table[run][name]).groups())
+            assert mean == pytest.approx(statistics.mean(seeds), abs=6e-4)
+            assert std == pytest.approx(statistics.stdev(seeds), abs=6e-4)
+            assert (low, high) == (min(seeds), max(seeds))
+        assert list(table[run]) == ['seeds', 'mAP ↑', 'NDS ↑']
+    assert parsed['Claims']['joint helps']['verdict'] == 'held'
+    assert 'car_AP' not in (tmp_path / 'out' / 'det.md').read_text()

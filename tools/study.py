@@ -2,6 +2,7 @@
 
     python tools/study.py STUDY [--jobs N] [--threads T] [--work-dir D]
                           [--cfg-options k=v ...] [--report-only]
+                          [--no-reuse]
 
 A study file is a small Python file under ``configs/studies/``, read with
 mmengine's ``Config`` (so it may inherit ``_base_``). It defines
@@ -29,13 +30,18 @@ is switched off) and is then evaluated on the test split as by
 ``--jobs`` of them at a time. Each finished run writes
 ``WORK_DIR/results/<run>_seed<N>.json`` (settings, times, every metric); a
 run with its JSON is not run again, an interrupted one resumes from its last
-checkpoint. The table, ``WORK_DIR/<study>.md``, gives per run and seed set
-the mean, the sample standard deviation (n - 1) and the min-max range, per
-metric group (all samples, dynamic subset, moving objects, dense GT where
-the metric reports it) and protocol (median scaling, scale-aware);
-``--report-only`` rebuilds it from the JSONs without training.
+checkpoint, and a run that another study in the same parent folder already
+finished with identical settings (config, overrides, seed) is copied from
+there rather than trained twice (``--no-reuse`` turns that off). The table,
+``WORK_DIR/<study>.md``, gives per run and seed set the mean, the sample
+standard deviation (n - 1) and the min-max range, per metric group (all
+samples, dynamic subset, moving objects, dense GT where the metric reports
+it, NuScenesMetric's mAP and NDS where the run evaluates detection) and
+protocol (median scaling, scale-aware); ``--report-only`` rebuilds it from
+the JSONs without training.
 """
 import argparse
+import glob
 import json
 import os
 import os.path as osp
@@ -47,10 +53,14 @@ import sys
 import tempfile
 import threading
 import time
+import warnings
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Dict, List, Optional, Sequence
 
-from mmengine.config import Config, DictAction
+# as projects.bevscope does; mmengine is imported first here
+warnings.filterwarnings(
+    'ignore', message='pkg_resources is deprecated', category=UserWarning)
+from mmengine.config import Config, DictAction  # noqa: E402
 
 ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
 if ROOT not in sys.path:  # so that custom_imports finds projects.bevscope
@@ -66,8 +76,14 @@ METRIC_NAMES = {
     'rmse_log': 'RMSE log',
     'a1': 'a1',
     'a2': 'a2',
-    'a3': 'a3'
+    'a3': 'a3',
+    'mAP': 'mAP',
+    'NDS': 'NDS'
 }
+#: Detection metrics NuScenesMetric reports (``NuScenes metric/<pred
+#: key>_NuScenes/mAP``), tabulated as the group ``detection``.
+DET_METRICS = ('mAP', 'NDS')
+DET_PREFIX = 'NuScenes metric/'
 #: Scaling protocols: key prefix -> table heading.
 PROTOCOLS = {'median': 'median scaling', 'scale_aware': 'scale-aware'}
 #: Headings of the metric groups SurroundDepthMetric reports.
@@ -77,7 +93,8 @@ GROUP_NAMES = {
     'moving_objects': 'Moving objects',
     'dense': 'All samples, dense GT',
     'dense/dynamic': 'Dynamic subset, dense GT',
-    'dense/moving_objects': 'Moving objects, dense GT'
+    'dense/moving_objects': 'Moving objects, dense GT',
+    'detection': 'Detection (NuScenesMetric, all classes)'
 }
 PREFIX = 'depth/'
 
@@ -325,13 +342,65 @@ def _fmt_time(seconds: float) -> str:
     return f'{seconds / 60:.1f} min'
 
 
-def run_study(study: dict, jobs: int = 1, threads: int = 1) -> List[str]:
+def _same_run(a: dict, b: dict) -> bool:
+    """Whether two settings describe the same training (config file and
+    every override, seed included)."""
+    return (osp.realpath(a['config']) == osp.realpath(b['config'])
+            and a['cfg_options'] == b['cfg_options'])
+
+
+def reuse_result(spec: dict, root: str) -> bool:
+    """Copy the result of an identical run finished by another study.
+
+    A run is identical when its config file and all its overrides (seed
+    and budget included) are; the copy keeps the source's metrics and
+    settings, takes this study's run name, and records ``reused_from``.
+    Studies are looked for in ``root/*/results/*.json``, so studies with
+    the default work dirs (``work_dirs/studies/<name>``) share their runs.
+
+    Args:
+        spec (dict): One entry of ``load_study(...)['specs']``.
+        root (str): The folder holding the other studies' work dirs.
+
+    Returns:
+        bool: True when a result was found and copied.
+    """
+    own = osp.realpath(osp.dirname(spec['result']))
+    for path in sorted(glob.glob(osp.join(root, '*', 'results', '*.json'))):
+        if osp.realpath(osp.dirname(path)) == own:
+            continue
+        try:
+            with open(path) as f:
+                other = json.load(f)
+        except (OSError, ValueError):
+            continue  # another study's problem, reported by that study
+        if 'reused_from' in other or not _same_run(other, spec):
+            continue
+        _dump_atomic(
+            dict(
+                other,
+                study=spec['study'],
+                run=spec['run'],
+                config=spec['config'],
+                reused_from=osp.relpath(path, osp.dirname(spec['result']))),
+            spec['result'])
+        return True
+    return False
+
+
+def run_study(study: dict,
+              jobs: int = 1,
+              threads: int = 1,
+              reuse_root: Optional[str] = None) -> List[str]:
     """Train and evaluate every run of the study that has not finished.
 
     Args:
         study (dict): The output of :func:`load_study`.
         jobs (int): Runs at a time. Defaults to 1.
         threads (int): OpenMP threads per run. Defaults to 1.
+        reuse_root (str, optional): Copy the results of identical runs that
+            other studies under this folder finished (:func:`reuse_result`)
+            instead of training them again. Defaults to None (no reuse).
 
     Returns:
         list[str]: ``run seed N`` of the runs that failed (their logs are
@@ -344,8 +413,12 @@ def run_study(study: dict, jobs: int = 1, threads: int = 1) -> List[str]:
     import projects.bevscope.utils as bevscope_utils
     specs = study['specs']
     todo = []
+    reused = 0
     for spec in specs:
         if load_result(spec) is not None:
+            continue
+        if reuse_root is not None and reuse_result(spec, reuse_root):
+            reused += 1
             continue
         stored = osp.join(spec['work_dir'], 'study_spec.json')
         if osp.isfile(stored):
@@ -363,7 +436,8 @@ def run_study(study: dict, jobs: int = 1, threads: int = 1) -> List[str]:
     print(
         f'[study] {study["name"]}: {total} runs ({len(study["runs"])} '
         f'configs x {len(study["seeds"])} seeds), '
-        f'{total - len(todo)} already finished; {len(todo)} to run, '
+        f'{total - len(todo) - reused} already finished, {reused} reused '
+        f'from other studies; {len(todo)} to run, '
         f'{jobs} at a time, {threads} thread(s) each',
         flush=True)
     lock = threading.Lock()
@@ -427,7 +501,9 @@ def parse_key(key: str, cam_names: Sequence[str]) -> Optional[tuple]:
     """Split a metric key into (group, protocol, metric).
 
     ``depth/scale_aware/dynamic/abs_rel`` -> ``('dynamic', 'scale_aware',
-    'abs_rel')``; ``depth/abs_rel`` -> ``('', 'median', 'abs_rel')``.
+    'abs_rel')``; ``depth/abs_rel`` -> ``('', 'median', 'abs_rel')``;
+    ``NuScenes metric/pred_instances_3d_NuScenes/mAP`` -> ``('detection',
+    'median', 'mAP')`` (per-class APs and errors are not tabulated).
 
     Args:
         key (str): A key of the test metrics.
@@ -437,6 +513,11 @@ def parse_key(key: str, cam_names: Sequence[str]) -> Optional[tuple]:
         tuple, optional: None for a key that is not a depth metric of a
         whole group (another metric, a camera row, an unknown name).
     """
+    if key.startswith(DET_PREFIX):  # one prediction key, whole dataset
+        name = key.rsplit('/', 1)[-1]
+        return (
+            'detection', 'median',
+            name) if key.count('/') == 2 and (name in DET_METRICS) else None
     if not key.startswith(PREFIX):
         return None
     parts = key[len(PREFIX):].split('/')
@@ -585,9 +666,10 @@ def build_report(study: dict) -> str:
     for run in study['runs']:
         lines.append(f'| {run["name"]} | `{run["config"]}` | '
                      f'{_options_text(run.get("cfg_options", {}))} |')
-    metrics = study['metrics']
-    arrows = {m: '↓' if m in LOWER_IS_BETTER else '↑' for m in metrics}
     for group in groups:
+        metrics = list(DET_METRICS) if group == 'detection' else (
+            study['metrics'])
+        arrows = {m: '↓' if m in LOWER_IS_BETTER else '↑' for m in metrics}
         for protocol, protocol_name in PROTOCOLS.items():
             rows = []
             for run in study['runs']:
@@ -605,8 +687,10 @@ def build_report(study: dict) -> str:
             if not rows:
                 continue
             heading = GROUP_NAMES.get(group, group)
+            if group != 'detection':
+                heading = f'{heading}, {protocol_name}'
             lines += [
-                '', f'## {heading}, {protocol_name}', '', '| run | seeds | ' +
+                '', f'## {heading}', '', '| run | seeds | ' +
                 ' | '.join(f'{METRIC_NAMES[m]} {arrows[m]}'
                            for m in metrics) + ' |',
                 '|---|---|' + '---|' * len(metrics), *rows
@@ -624,8 +708,9 @@ def build_report(study: dict) -> str:
             key = (claim['subset'], protocol, claim['metric'])
             sides = [values[claim[s]].get(key) for s in ('better', 'worse')]
             where = (f'{METRIC_NAMES[claim["metric"]]}, '
-                     f'{GROUP_NAMES.get(claim["subset"], claim["subset"])}'
-                     f', {PROTOCOLS[protocol]}')
+                     f'{GROUP_NAMES.get(claim["subset"], claim["subset"])}')
+            if claim['subset'] != 'detection':
+                where += f', {PROTOCOLS[protocol]}'
             if not all(sides):
                 verdict, means = 'not measured (no results)', '-'
             else:
@@ -674,6 +759,11 @@ def parse_args(argv=None) -> argparse.Namespace:
         action='store_true',
         help='rebuild the table from the finished runs\' JSONs, train '
         'nothing')
+    parser.add_argument(
+        '--no-reuse',
+        action='store_true',
+        help='train every run even if another study beside this one (in '
+        'the parent of its work dir) finished the identical run')
     parser.add_argument('--run-one', help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.run_one is None and args.study is None:
@@ -690,8 +780,9 @@ def main(argv=None) -> None:
         return
     try:
         study = load_study(args.study, args.work_dir, args.cfg_options)
-        failed = [] if args.report_only else run_study(study, args.jobs,
-                                                       args.threads)
+        reuse_root = None if args.no_reuse else osp.dirname(study['work_dir'])
+        failed = [] if args.report_only else run_study(
+            study, args.jobs, args.threads, reuse_root)
         if failed:  # the table still shows the runs that finished
             finished = any(load_result(spec) for spec in study['specs'])
             if finished:

@@ -3,6 +3,7 @@
 Importing this package registers every BEVScope module into mmdet3d's
 registries; a config loads it with ``custom_imports``.
 """
+from . import _quiet  # noqa: F401 (first: before mmengine is imported)
 from .datasets import SurroundDepthDataset
 from .datasets.transforms import (LoadSparseDepth, LoadSurroundDenseDepth,
                                   LoadSurroundFrames, PackSurroundInputs,

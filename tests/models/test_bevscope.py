@@ -22,6 +22,7 @@ from mmengine.runner import Runner
 from projects.bevscope.models.geometry import inverse, pose_vec_to_mat, warp
 from projects.bevscope.synthetic import load_dense_depth
 from projects.bevscope.utils import load_config
+import tiny
 
 init_default_scope('mmdet3d')
 
@@ -37,49 +38,14 @@ CAMS = list(YAWS)
 
 
 def tiny_model_cfg(cam_names, bev=True, **kwargs):
-    resnet = dict(
-        type='mmdet.ResNet', depth=18, base_channels=8, norm_eval=False)
-    cfg = dict(
-        type='BEVScope',
-        cam_names=cam_names,
-        backbone=dict(resnet, out_indices=(0, 1, 2, 3)),
-        img_neck=dict(
-            type='mmdet.FPN', out_channels=16, start_level=3, num_outs=1),
-        bev_encoder=dict(
-            type='BEVFormerEncoder',
-            embed_dims=16,
-            bev_h=8,
-            bev_w=8,
-            pc_range=[-20., -20., -2., 20., 20., 4.],
-            num_layers=1,
-            num_heads=2,
-            num_levels=1,
-            num_points_in_pillar=2,
-            num_points_spatial=2,
-            num_points_temporal=2,
-            feedforward_channels=32,
-            dropout=0.0),
-        depth_head=dict(
-            type='ScopeHead',
-            patch_size=4,
-            grid=(2, 3),
-            num_layers=1,
-            head_dims=8,
-            dec_channels=(4, 8, 8, 16, 16)),
-        pose_net=dict(
-            type='SurroundPoseNet',
-            encoder=dict(resnet, in_channels=6, out_indices=(3, )),
-            encoder_channels=64,
-            dec_channels=16),
-        photometric_loss=dict(type='AdaptivePhotometricLoss'),
-        smooth_loss=dict(type='SmoothnessLoss', loss_weight=1e-3),
+    cfg = tiny.bevscope(
+        cam_names,
+        tiny.bevformer() if bev else None,
         pose_loss=dict(type='PoseConsistencyLoss', loss_weight=1e-4),
         depth_cons_loss=dict(type='DepthConsistencyLoss', loss_weight=1e-4),
         sources=('temporal', 'spatial'),
         min_depth=0.5,
         max_depth=40.0)
-    if not bev:
-        cfg.update(bev_encoder=None, img_neck=None)
     cfg.update(kwargs)
     return cfg
 
@@ -339,28 +305,7 @@ def test_non_finite_loss_skips_the_update(monkeypatch):
 # ----------------------------------------------------------------------
 CONFIG = Path(__file__).resolve().parents[2] / 'configs' / \
     'bevscope_bevformer_synthetic.py'
-TINY = dict(
-    backbone=dict(base_channels=8),
-    img_neck=dict(out_channels=16),
-    bev_encoder=dict(
-        embed_dims=16,
-        bev_h=8,
-        bev_w=8,
-        num_layers=1,
-        num_heads=2,
-        num_points_in_pillar=2,
-        num_points_spatial=2,
-        num_points_temporal=2,
-        feedforward_channels=32,
-        dropout=0.0),
-    depth_head=dict(
-        patch_size=4,
-        grid=(2, 3),
-        num_layers=1,
-        head_dims=8,
-        dec_channels=(4, 8, 8, 16, 16)),
-    pose_net=dict(
-        encoder=dict(base_channels=8), encoder_channels=64, dec_channels=16))
+TINY = tiny.synthetic_overrides()
 
 
 def synthetic_cfg(infos, size=(64, 96), jitter=None):

@@ -280,3 +280,65 @@ def test_warp_reproduces_synthetic_frame(synthetic_root):
         assert warped < 0.02
         assert warped < 0.5 * unwarped
         assert warped < 0.5 * error(torch.linalg.inv(T))[0]
+
+
+def test_warp_sources_equals_one_warp_per_source():
+    """Lifting the target once for S sources gives each source's own warp:
+    values, validity and the gradients of depth and sources (an explicit
+    per-source reference: lift, move, project, sample)."""
+    torch.manual_seed(3)
+    b, s, c, h, w = 2, 3, 2, 12, 20
+    depth = (torch.rand(b, 1, h, w, dtype=torch.float64) * 20 + 1)
+    src = torch.rand(b, s, c, h, w, dtype=torch.float64)
+    K_tgt = intrinsics(b, h, w, 0.9, torch.float64)
+    K_src = torch.stack(
+        [intrinsics(b, h, w, 0.7 + 0.1 * k, torch.float64) for k in range(s)],
+        1)
+    T = torch.eye(4, dtype=torch.float64).repeat(b, s, 1, 1)
+    T[..., :3, :3] = geo.axis_angle_to_matrix(random_rotvec(b * s, 0.3)).view(
+        b, s, 3, 3)
+    T[..., :3, 3] = torch.randn(b, s, 3, dtype=torch.float64)
+    depth.requires_grad_(True)
+    src.requires_grad_(True)
+    out = geo.warp_sources(src, depth, K_tgt, K_src, T)
+
+    v, u = torch.meshgrid(
+        torch.arange(h, dtype=torch.float64),
+        torch.arange(w, dtype=torch.float64),
+        indexing='ij')
+    imgs, valids = [], []
+    for k in range(s):
+        # pixel (u, v) with depth z -> camera point z K^-1 (u, v, 1)
+        fx, fy = K_tgt[:, 0, 0, None, None], K_tgt[:, 1, 1, None, None]
+        cx, cy = K_tgt[:, 0, 2, None, None], K_tgt[:, 1, 2, None, None]
+        z = depth[:, 0]
+        pts = torch.stack([(u - cx) / fx * z, (v - cy) / fy * z, z], -1)
+        moved = pts @ T[:, k, :3, :3].transpose(1, 2)[:, None] + T[:, k, None,
+                                                                   None, :3, 3]
+        zs = moved[..., 2]
+        us = K_src[:, k, 0, 0, None, None] * moved[..., 0] / zs.clamp(
+            min=1e-7) + K_src[:, k, 0, 2, None, None]
+        vs = K_src[:, k, 1, 1, None, None] * moved[..., 1] / zs.clamp(
+            min=1e-7) + K_src[:, k, 1, 2, None, None]
+        grid = torch.stack([(us + 0.5) / w * 2 - 1, (vs + 0.5) / h * 2 - 1],
+                           -1)
+        imgs.append(
+            torch.nn.functional.grid_sample(
+                src[:, k], grid, padding_mode='border', align_corners=False))
+        valids.append((grid.abs() <= 1).all(-1) & (zs > 0))
+    ref_img = torch.stack(imgs, 1)
+    ref_valid = torch.stack(valids, 1)[:, :, None]
+    assert out['img'].shape == (b, s, c, h, w)
+    assert torch.equal(out['valid'], ref_valid)
+    assert 0.2 < ref_valid.double().mean() < 0.9  # both cases occur
+    torch.testing.assert_close(out['img'], ref_img, rtol=1e-9, atol=1e-9)
+    weights = torch.randn_like(ref_img)
+    grads = torch.autograd.grad((out['img'] * weights).sum(), (depth, src))
+    ref_grads = torch.autograd.grad((ref_img * weights).sum(), (depth, src))
+    for got, want in zip(grads, ref_grads):
+        torch.testing.assert_close(got, want, rtol=1e-7, atol=1e-9)
+
+    # warp is the one-source case
+    one = geo.warp(src[:, 1], depth, K_tgt, K_src[:, 1], T[:, 1])
+    torch.testing.assert_close(one['img'], ref_img[:, 1], rtol=1e-9, atol=1e-9)
+    assert torch.equal(one['valid'], ref_valid[:, 1])

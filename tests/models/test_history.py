@@ -13,26 +13,13 @@ from mmengine.registry import init_default_scope
 
 import projects.bevscope  # noqa: F401
 from projects.bevscope.models.geometry import inverse, pose_vec_to_mat
+import tiny
 
 init_default_scope('mmdet3d')
 
 YAWS = (0., 55.)  # two cameras looking ahead and front-left, degrees
-RESNET = dict(type='mmdet.ResNet', depth=18, base_channels=8, norm_eval=False)
 ENCODERS = dict(
-    bevformer=dict(
-        type='BEVFormerEncoder',
-        embed_dims=16,
-        bev_h=8,
-        bev_w=8,
-        pc_range=[-20., -20., -2., 20., 20., 4.],
-        num_layers=1,
-        num_heads=2,
-        num_levels=1,
-        num_points_in_pillar=2,
-        num_points_spatial=2,
-        num_points_temporal=2,
-        feedforward_channels=32,
-        dropout=0.1),
+    bevformer=tiny.bevformer(dropout=0.1),
     bevdet4d=dict(
         type='BEVDet4DEncoder',
         in_channels=16,
@@ -56,31 +43,12 @@ ENCODERS['bevdet'] = dict(ENCODERS['bevdet4d'], type='BEVDetEncoder')
 
 
 def model_cfg(encoder='bevformer', **kwargs):
-    cfg = dict(
-        type='BEVScope',
-        cam_names=[f'CAM{i}' for i in range(len(YAWS))],
-        backbone=dict(RESNET, out_indices=(0, 1, 2, 3)),
-        img_neck=dict(
-            type='mmdet.FPN', out_channels=16, start_level=3, num_outs=1),
-        bev_encoder=ENCODERS[encoder],
-        depth_head=dict(
-            type='ScopeHead',
-            patch_size=4,
-            grid=(2, 3),
-            num_layers=1,
-            head_dims=8,
-            dec_channels=(4, 8, 8, 16, 16)),
-        pose_net=dict(
-            type='SurroundPoseNet',
-            encoder=dict(RESNET, in_channels=6, out_indices=(3, )),
-            encoder_channels=64,
-            dec_channels=16),
-        photometric_loss=dict(type='AdaptivePhotometricLoss'),
-        smooth_loss=dict(type='SmoothnessLoss', loss_weight=1e-3),
-        sources=('temporal', ),
-        spatial_mode=None,
-        min_depth=0.5,
-        max_depth=40.0)
+    cfg = tiny.bevscope([f'CAM{i}' for i in range(len(YAWS))],
+                        ENCODERS[encoder],
+                        sources=('temporal', ),
+                        spatial_mode=None,
+                        min_depth=0.5,
+                        max_depth=40.0)
     cfg.update(kwargs)
     return cfg
 

@@ -18,6 +18,7 @@ from mmengine.registry import init_default_scope
 from mmengine.structures import InstanceData
 
 from projects.bevscope.utils import load_config
+import tiny
 
 init_default_scope('mmdet3d')
 
@@ -49,43 +50,16 @@ def tiny_det_head(det_cfg, **kwargs):
 
 
 def tiny_model_cfg(det_head=None, **kwargs):
-    resnet = dict(
-        type='mmdet.ResNet', depth=18, base_channels=8, norm_eval=False)
-    cfg = dict(
-        type='BEVScope',
-        cam_names=CAMS,
-        data_preprocessor=dict(type='SurroundDepthDataPreprocessor'),
-        backbone=dict(resnet, out_indices=(0, 1, 2, 3)),
-        img_neck=dict(
-            type='mmdet.FPN', out_channels=8, start_level=3, num_outs=1),
-        bev_encoder=dict(
-            type='BEVFormerEncoder',
+    cfg = tiny.bevscope(
+        CAMS,
+        tiny.bevformer(
             embed_dims=8,
             bev_h=BEV_SHAPE[0],
             bev_w=BEV_SHAPE[1],
             pc_range=PC_RANGE,
-            num_layers=1,
-            num_heads=2,
-            num_levels=1,
-            num_points_in_pillar=2,
-            num_points_spatial=2,
-            num_points_temporal=2,
-            feedforward_channels=16,
-            dropout=0.0),
-        depth_head=dict(
-            type='ScopeHead',
-            patch_size=4,
-            grid=(2, 3),
-            num_layers=1,
-            head_dims=8,
-            dec_channels=(4, 8, 8, 16, 16)),
-        pose_net=dict(
-            type='SurroundPoseNet',
-            encoder=dict(resnet, in_channels=6, out_indices=(3, )),
-            encoder_channels=64,
-            dec_channels=16),
-        photometric_loss=dict(type='AdaptivePhotometricLoss'),
-        smooth_loss=dict(type='SmoothnessLoss', loss_weight=1e-3),
+            feedforward_channels=16),
+        neck_channels=8,
+        data_preprocessor=dict(type='SurroundDepthDataPreprocessor'),
         pose_loss=dict(type='PoseConsistencyLoss', loss_weight=1e-4),
         det_head=det_head)
     cfg.update(kwargs)

@@ -26,7 +26,7 @@ from torch import Tensor, nn
 from ..datasets import SurroundDepthDataset
 from .bev_encoders.base import BaseBEVEncoder, eval_mode
 from .dense_heads import check_det_classes, det_loss_terms, fit_det_head
-from .geometry import depth_to_disp, disp_to_depth, inverse, warp
+from .geometry import depth_to_disp, disp_to_depth, inverse, warp_sources
 from .losses import AdaptivePhotometricLoss, PhotometricLoss
 from .losses.depth_consistency import ring_pairs
 
@@ -698,7 +698,6 @@ class BEVScope(Base3DDetector):
         raw = inputs['imgs_raw']
         b, n, s = src['img'].shape[:3]
         h, w = raw.shape[-2:]
-        K_tgt = inputs['cam2img'][:, :, 0:1].expand(-1, -1, s, -1, -1)
         warped, valid = [], []
         for disp in disps:
             disp = F.interpolate(
@@ -706,29 +705,33 @@ class BEVScope(Base3DDetector):
                 mode='bilinear',
                 align_corners=False).view(b, n, 1, h, w)
             depth = self._to_depth(disp, inputs['cam2img'][:, :, 0])
-            depth = depth.unsqueeze(2).expand(-1, -1, s, -1, -1, -1)
-            out = warp(src['img'].flatten(0, 2), depth.flatten(0, 2),
-                       K_tgt.flatten(0, 2), src['K'].flatten(0, 2),
-                       src['T'].flatten(0, 2))
-            warped.append(out['img'].view(b * n, s, 3, h, w))
-            valid.append(out['valid'].view(b * n, s, 1, h, w))
+            # the target's pixels are lifted once for all its s sources
+            out = warp_sources(src['img'].flatten(0, 1), depth.flatten(0, 1),
+                               inputs['cam2img'][:, :, 0].flatten(0, 1),
+                               src['K'].flatten(0, 1), src['T'].flatten(0, 1))
+            warped.append(out['img'])
+            valid.append(out['valid'])
         target = raw[:, :, 0].flatten(0, 1)
         identity = src['identity']
         if identity is not None:
             identity = identity.flatten(0, 1)
         frames = src['frames']
         if self.spatial_mode == 'separate':
-            # the same camera's sources come first: views, not copies
+            # the same camera's sources come first; split, not sliced, so
+            # the backward concatenates the two gradients instead of
+            # scattering each into a zero-filled copy of the whole
             own = sum(f >= 0 for f in frames)
+            parts = [own, s - own]
+            warped = [x.split(parts, 1) for x in warped]
+            valid = [v.split(parts, 1) for v in valid]
             losses = {}
             if own:
                 losses['loss_photometric'] = self._photometric_term(
-                    target, [x[:, :own] for x in warped],
-                    [v[:, :own] for v in valid], identity, frames[:own])
+                    target, [x[0] for x in warped], [v[0] for v in valid],
+                    identity, frames[:own])
             if own < s:
                 losses['loss_spatial'] = self.spatial_loss(
-                    target, [x[:, own:] for x in warped],
-                    [v[:, own:] for v in valid])
+                    target, [x[1] for x in warped], [v[1] for v in valid])
             return losses
         return dict(
             loss_photometric=self._photometric_term(target, warped, valid,

@@ -217,20 +217,63 @@ def warp(src: Tensor,
         ``valid`` (B, 1, H, W) bool, True where the point is in front of the
         source camera and inside its image.
     """
-    b, _, h, w = depth_tgt.shape
+    out = warp_sources(src[:, None], depth_tgt, K_tgt, K_src[:, None],
+                       T_src_from_tgt[:, None], padding_mode)
+    return dict(img=out['img'][:, 0], valid=out['valid'][:, 0])
+
+
+def warp_sources(src: Tensor,
+                 depth_tgt: Tensor,
+                 K_tgt: Tensor,
+                 K_src: Tensor,
+                 T_src_from_tgt: Tensor,
+                 padding_mode: str = 'border',
+                 eps: float = 1e-7) -> Dict[str, Tensor]:
+    """Inverse-warp S source images into one target view each.
+
+    :func:`warp` for several sources of the same target: the target's
+    pixels are lifted once and projected into all S sources with one
+    matrix product, instead of lifting a copy of the depth per source.
+
+    Args:
+        src (Tensor): (B, S, C, H, W) source images or features.
+        depth_tgt (Tensor): (B, 1, H, W) target depth in metres.
+        K_tgt (Tensor): (B, 4, 4) target ``cam2img`` at resolution (H, W).
+        K_src (Tensor): (B, S, 4, 4) source ``cam2img`` at (H, W).
+        T_src_from_tgt (Tensor): (B, S, 4, 4) target camera frame -> source
+            camera frame.
+        padding_mode (str): ``grid_sample`` padding. Defaults to 'border'.
+        eps (float): Depth below which a point counts as behind the source
+            camera (:func:`project`). Defaults to 1e-7.
+
+    Returns:
+        dict: ``img`` (B, S, C, H, W) each source seen from the target and
+        ``valid`` (B, S, 1, H, W) bool, True where the point is in front of
+        that source camera and inside its image.
+    """
+    b, s, c = src.shape[:3]
+    _, _, h, w = depth_tgt.shape
     points = backproject(at_least_fp32(depth_tgt), inverse(K_tgt))
-    proj = project(points, K_src, T_src_from_tgt)
-    grid = pixels_to_grid(proj['pix'], h, w)
-    valid = (grid.abs() <= 1).all(dim=-1) & (proj['depth'] > 0)
+    with no_autocast(points):
+        # rows of K_src T for all sources at once: (B, S * 3, 4) @ (B, 4, M)
+        proj = (K_src.to(points.dtype) @ T_src_from_tgt.to(points.dtype))
+        cam = (proj[:, :, :3].reshape(b, s * 3, 4) @ points).view(
+            b, s, 3, h * w)
+        z = cam[:, :, 2]
+        pix = cam[:, :, :2] / z.clamp(min=eps).unsqueeze(2)
+        grid = pixels_to_grid(pix.transpose(2, 3), h, w)
+    valid = (grid.abs() <= 1).all(dim=-1) & (z > 0)
     src32 = at_least_fp32(src)
     with no_autocast(src):
         img = F.grid_sample(
-            src32,
-            grid.reshape(b, h, w, 2).to(src32.dtype),
+            src32.flatten(0, 1),
+            grid.reshape(b * s, h, w, 2).to(src32.dtype),
             mode='bilinear',
             padding_mode=padding_mode,
             align_corners=False)
-    return dict(img=img.to(src.dtype), valid=valid.reshape(b, 1, h, w))
+    return dict(
+        img=img.view(b, s, c, h, w).to(src.dtype),
+        valid=valid.view(b, s, 1, h, w))
 
 
 def skew(vec: Tensor) -> Tensor:
@@ -376,5 +419,6 @@ __all__ = [
     'PoseVec', 'ScaledDepth', 'at_least_fp32', 'axis_angle_to_matrix',
     'backproject', 'conjugate', 'depth_to_disp', 'disp_to_depth', 'inverse',
     'mat_to_pose_vec', 'matrix_to_axis_angle', 'no_autocast', 'pixel_grid',
-    'pixels_to_grid', 'pose_vec_to_mat', 'project', 'skew', 'warp'
+    'pixels_to_grid', 'pose_vec_to_mat', 'project', 'skew', 'warp',
+    'warp_sources'
 ]

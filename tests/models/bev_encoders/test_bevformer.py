@@ -300,3 +300,57 @@ def test_configs_build():
         out = tiny.eval()(feats, lidar2img, (64, 96))['bev']
     assert out.shape == (1, 256, 50, 50)
     assert torch.isfinite(out).all()
+
+
+def test_packed_spatial_attention_equals_the_padded_layout():
+    """Off CUDA the (camera, query) pairs run as one list without padding:
+    the same update (values and gradients of queries, image features and
+    weights) as the per-camera lists padded to the longest."""
+    from projects.bevscope.models.bev_encoders.spatial_cross_attention import \
+        SpatialCrossAttention
+    torch.manual_seed(0)
+    batch, cams, num_query, depth, channels = 2, 3, 40, 2, 8
+    sca = SpatialCrossAttention(
+        embed_dims=channels,
+        num_heads=2,
+        num_levels=2,
+        num_points=4,
+        num_points_in_pillar=depth,
+        dropout=0.0).double()
+    # cameras see very different numbers of queries (much padding)
+    seen = torch.rand(batch, cams, num_query,
+                      depth) < torch.tensor([0.1, 0.5,
+                                             0.9]).view(1, cams, 1, 1)
+    seen[:, :, :5] = False  # queries no camera sees
+    cam_queries = select_camera_queries(
+        torch.rand(batch, cams, num_query, depth, 2, dtype=torch.float64),
+        seen)
+    counts = seen.any(-1).sum(-1)
+    assert counts.min() * 3 < counts.max()
+    padded = {
+        k: v
+        for k, v in cam_queries.items() if not k.startswith('packed')
+    }
+    shapes = torch.tensor([[4, 6], [2, 3]])
+    start = torch.tensor([0, 24])
+    query = torch.randn(batch, num_query, channels, dtype=torch.float64)
+    pos = torch.randn(1, num_query, channels, dtype=torch.float64)
+    value = torch.randn(batch * cams, 30, channels, dtype=torch.float64)
+    results = []
+    for queries in (cam_queries, padded):
+        q, v = query.clone().requires_grad_(), value.clone().requires_grad_()
+        sca.zero_grad()
+        out = sca(q, pos, v, shapes, start, queries)
+        proj = torch.randn(
+            out.shape,
+            generator=torch.Generator().manual_seed(1),
+            dtype=out.dtype)
+        (out * proj).sum().backward()
+        results.append([out, q.grad, v.grad] +
+                       [p.grad.clone() for p in sca.parameters()])
+    for got, want in zip(*results):
+        torch.testing.assert_close(got, want, rtol=1e-10, atol=1e-12)
+    # unseen queries are left as they were
+    unseen = ~seen.any(-1).any(1)
+    assert unseen.any()
+    assert torch.equal(results[0][0][unseen], query[unseen])

@@ -94,3 +94,42 @@ def test_cuda_kernel_agrees():
     gpu = ada.deformable_sampling(
         *(t.cuda() for t in (value, shapes, start, loc, weights)), 64)
     assert torch.allclose(gpu.cpu(), cpu, atol=1e-5, rtol=0)
+
+
+def test_packed_queries_equal_the_batched_layout():
+    """Queries packed into one list with the value batch entry of each
+    (``query_batch``) sample what they sample in the batched layout:
+    values and gradients (float64, random order across batch entries)."""
+    value, shapes, _, loc, weights = random_inputs(LEVELS[0], torch.float64)
+    bs, num_query = loc.shape[:2]
+    g = torch.Generator().manual_seed(5)
+    order = torch.randperm(bs * num_query, generator=g)[:15]
+    which = order // num_query  # value batch entry of each packed query
+    batched = outputs_and_grads(
+        lambda v, p, a: ada.deformable_sampling_pytorch(v, shapes, p, a),
+        value, loc, weights)
+
+    def packed(v, p, a):
+        out = ada.deformable_sampling_pytorch(v, shapes,
+                                              p.flatten(0, 1)[order][None],
+                                              a.flatten(0, 1)[order][None],
+                                              which)
+        assert out.shape == (1, len(order), batched[0].shape[-1])
+        full = out.new_zeros(bs * num_query, out.shape[-1])
+        return full.index_copy(0, order, out[0]).view(bs, num_query, -1)
+
+    got = outputs_and_grads(packed, value, loc, weights)
+    picked = torch.zeros(bs * num_query, dtype=torch.bool)
+    picked[order] = True
+    picked = picked.view(bs, num_query)
+    torch.testing.assert_close(
+        got[0][picked], batched[0][picked], rtol=0, atol=1e-12)
+    assert (got[0][~picked] == 0).all()
+    # gradients of the packed queries only: compare against a batched
+    # run whose unpicked queries carry no weight
+    masked = outputs_and_grads(
+        lambda v, p, a: ada.deformable_sampling_pytorch(v, shapes, p, a) *
+        picked[..., None], value, loc, weights)
+    for name, a, b in zip(('value', 'locations', 'weights'), got[1:],
+                          masked[1:]):
+        torch.testing.assert_close(a, b, rtol=0, atol=1e-12, msg=name)

@@ -356,3 +356,104 @@ def test_float32_and_autocast_bfloat16():
         assert ref.dtype == out.dtype == torch.float32
         assert torch.isfinite(out)
         assert torch.allclose(out, ref, rtol=0.05)
+
+
+@pytest.mark.parametrize('automask', [True, False])
+def test_adaptive_weight_frame_choice_equals_argmin_with_ties(automask):
+    """The frame whose S weights a pixel is argmin's: the first of least
+    error, ties included (errors drawn from a few levels, so that frames
+    tie often while their SSIMs differ), against an argmin + gather
+    reference."""
+    g = torch.Generator().manual_seed(7)
+    b, s_t, h, w = 2, 3, 9, 11
+    frames = torch.tensor([0, 2, -1, 1, 0])  # two warps of frame 0
+    pe = torch.randint(0, 3, (b, 5, 1, h, w), generator=g).double()
+    valid = torch.rand(b, 5, 1, h, w, generator=g) > 0.2
+    adj = dict(
+        pe=torch.randint(0, 3, (b, s_t, 1, h, w), generator=g).double(),
+        ssim=torch.rand(b, s_t, 1, h, w, generator=g).double() * 1.2 - 0.1)
+    loss = AdaptivePhotometricLoss(automask=automask)
+    got = loss.pixel_weight(pe, valid, adj, frames)
+
+    masked = pe.masked_fill(~valid, float('inf'))
+    best = torch.full_like(adj['pe'], float('inf'))
+    for k, f in enumerate(frames.tolist()):
+        if f >= 0:
+            best[:, f] = torch.minimum(best[:, f], masked[:, k])
+    if automask:
+        best = torch.minimum(best, adj['pe'])
+    none = torch.isinf(best).all(1, keepdim=True)
+    best = torch.where(none, adj['pe'], best)
+    frame = best.argmin(1, keepdim=True)
+    ties = (best == best.min(1, keepdim=True).values).sum(1) > 1
+    assert ties.float().mean() > 0.2  # ties are common here
+    expected = 1 - adj['ssim'].gather(1, frame).squeeze(1).clamp(0, 1)
+    assert torch.equal(got, expected)
+
+
+def test_ssim_with_precomputed_target_stats_is_identical():
+    """A target's statistics computed once (``SSIM.stats``) give the very
+    same SSIM and gradient as computing them per call."""
+    g = torch.Generator().manual_seed(11)
+    x = torch.rand(2, 3, 3, 14, 17, generator=g, requires_grad=True)
+    y = torch.rand(2, 1, 3, 14, 17, generator=g)
+    ssim = SSIM()
+    plain = ssim(x, y)
+    cached = ssim(x, y, SSIM.stats(y))
+    assert torch.equal(plain, cached)
+    weights = torch.randn(plain.shape, generator=g)
+    grad, = torch.autograd.grad((plain * weights).sum(), x)
+    grad_cached, = torch.autograd.grad((cached * weights).sum(), x)
+    assert torch.equal(grad, grad_cached)
+    with torch.no_grad():
+        assert torch.equal(ssim(x, y, SSIM.stats(y)), plain)
+    with pytest.raises(ValueError, match='y requires grad'):
+        ssim(x, y.requires_grad_(), SSIM.stats(y))
+
+
+class _WholeImage(PhotometricLoss):
+    """The loss computing every source on the whole image (no bands)."""
+
+    def warped_error(self, warped, target, valid=None, target_stats=None):
+        return super().warped_error(
+            warped, target, valid, target_stats, max_share=0.0)
+
+
+@pytest.mark.parametrize('automask', [True, False])
+def test_error_on_the_valid_bands_equals_the_whole_image(automask):
+    """Sources valid only in bands of columns (a neighbour's overlap; at
+    the left border, the right border and inside) are scored on the band:
+    the same loss, per-pixel maps and gradients as on the whole image."""
+    g = torch.Generator().manual_seed(2)
+    b, s, h, w = 2, 3, 10, 40
+    target = torch.rand(b, 3, h, w, generator=g, dtype=torch.float64)
+    warped = torch.rand(b, s, 3, h, w, generator=g, dtype=torch.float64)
+    identity = torch.rand(b, 2, 3, h, w, generator=g, dtype=torch.float64)
+    valid = torch.zeros(b, s, 1, h, w, dtype=torch.bool)
+    valid[:, 0, ..., :9] = True  # left border
+    valid[1, 1, ..., 31:] = True  # right border in one sample and
+    valid[0, 1, ..., 2:5] = True  # near the left one in the other
+    valid[0, 2, ..., 14:20] = True  # inside
+    valid &= torch.rand(b, s, 1, h, w, generator=g) > 0.3
+    results = []
+    for loss in (PhotometricLoss(automask=automask),
+                 _WholeImage(automask=automask)):
+        x = warped.clone().requires_grad_()
+        value, maps = loss(
+            target, [x, x * 0.9], [valid, valid],
+            identity=identity,
+            return_map=True)
+        grad, = torch.autograd.grad(value, x)
+        results.append((value, maps, grad))
+    (value, maps, grad), (ref_value, ref_maps, ref_grad) = results
+    torch.testing.assert_close(value, ref_value, rtol=1e-12, atol=0)
+    torch.testing.assert_close(grad, ref_grad, rtol=1e-10, atol=1e-14)
+    assert grad.abs().sum() > 0
+    for key in ('loss', 'index', 'counted', 'automask'):
+        for got, want in zip(maps[key], ref_maps[key]):
+            torch.testing.assert_close(got, want, rtol=1e-12, atol=0)
+    # the bands are narrower than the image, so the band path ran
+    pe = PhotometricLoss().warped_error(warped, target, valid)
+    whole = PhotometricLoss().error(warped, target)['pe']
+    torch.testing.assert_close(pe[valid], whole[valid], rtol=1e-12, atol=0)
+    assert (pe[~valid.expand_as(pe)] != whole[~valid]).any()

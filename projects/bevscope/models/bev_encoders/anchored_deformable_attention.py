@@ -1,6 +1,6 @@
 """Multi-scale deformable attention with several reference points a query."""
 import math
-from typing import Tuple
+from typing import Optional, Tuple
 
 import torch
 import torch.nn.functional as F
@@ -35,8 +35,12 @@ def _corners(coord: Tensor, size: int) -> Tuple[Tensor, Tensor, Tensor]:
     return floor.to(torch.int32).add_(1), 1 - frac, frac
 
 
-def deformable_sampling_pytorch(value: Tensor, spatial_shapes: Tensor,
-                                locations: Tensor, weights: Tensor) -> Tensor:
+def deformable_sampling_pytorch(
+        value: Tensor,
+        spatial_shapes: Tensor,
+        locations: Tensor,
+        weights: Tensor,
+        query_batch: Optional[Tensor] = None) -> Tensor:
     """``multi_scale_deformable_attn_pytorch`` of mmcv, cheaper on CPU.
 
     The same weighted bilinear sampling (``grid_sample``, ``align_corners=
@@ -56,9 +60,14 @@ def deformable_sampling_pytorch(value: Tensor, spatial_shapes: Tensor,
             num_points, 2) normalised ``(x, y)``, [0, 1] inside the map.
         weights (Tensor): (bs, num_query, num_heads, num_levels, num_points)
             attention weights.
+        query_batch (Tensor, optional): (num_query, ) long: the queries are
+            one packed list (``locations`` and ``weights`` with batch 1)
+            and query i samples ``value[query_batch[i]]``. Defaults to
+            None: query i of batch b samples ``value[b]``.
 
     Returns:
-        Tensor: (bs, num_query, num_heads * head_dims).
+        Tensor: (bs, num_query, num_heads * head_dims); (1, num_query, ...)
+        with ``query_batch``.
     """
     bs, _, num_heads, head_dims = value.shape
     num_query, num_points = locations.shape[1], locations.shape[4]
@@ -74,7 +83,11 @@ def deformable_sampling_pytorch(value: Tensor, spatial_shapes: Tensor,
         # (camera, y, x, head); int32 row indices where they fit.
         num_rows = bs * (h + 2) * (w + 2) * num_heads
         itype = torch.int32 if num_rows < 2**31 else torch.int64
-        batch = torch.arange(bs, device=value.device, dtype=itype)
+        if query_batch is None:
+            batch = torch.arange(
+                bs, device=value.device, dtype=itype).view(-1, 1, 1, 1)
+        else:
+            batch = query_batch.to(itype).view(1, -1, 1, 1)
         heads = torch.arange(num_heads, device=value.device, dtype=itype)
         table = F.pad(
             level_value.view(bs, h, w, num_heads, head_dims),
@@ -82,7 +95,7 @@ def deformable_sampling_pytorch(value: Tensor, spatial_shapes: Tensor,
         loc = locations[:, :, :, level]
         x0, left, right = _corners(loc[..., 0] * w - 0.5, w)
         y0, top, bottom = _corners(loc[..., 1] * h - 0.5, h)
-        rows = (batch.view(-1, 1, 1, 1) * (h + 2) + y0) * (w + 2) + x0
+        rows = (batch * (h + 2) + y0) * (w + 2) + x0
         rows = rows.mul_(num_heads).add_(heads.view(1, 1, -1, 1))
         step_x, step_y = num_heads, (w + 2) * num_heads
         index = torch.stack(
@@ -97,12 +110,16 @@ def deformable_sampling_pytorch(value: Tensor, spatial_shapes: Tensor,
             per_sample_weights=corner_weights.view(-1, 4 * num_points),
             mode='sum')
         output = out if output is None else output + out
-    return output.view(bs, num_query, num_heads * head_dims)
+    return output.view(-1, num_query, num_heads * head_dims)
 
 
-def deformable_sampling(value: Tensor, spatial_shapes: Tensor,
-                        level_start_index: Tensor, locations: Tensor,
-                        weights: Tensor, im2col_step: int) -> Tensor:
+def deformable_sampling(value: Tensor,
+                        spatial_shapes: Tensor,
+                        level_start_index: Tensor,
+                        locations: Tensor,
+                        weights: Tensor,
+                        im2col_step: int,
+                        query_batch: Optional[Tensor] = None) -> Tensor:
     """Weighted bilinear sampling of multi-scale values.
 
     Runs mmcv's compiled op on CUDA (float32 or float16; bfloat16 is run in
@@ -120,10 +137,16 @@ def deformable_sampling(value: Tensor, spatial_shapes: Tensor,
             attention weights.
         im2col_step (int): Largest batch chunk of the CUDA op; the chunk
             used is the largest divisor of bs not above it.
+        query_batch (Tensor, optional): Packed queries, see
+            :func:`deformable_sampling_pytorch` (not on CUDA: mmcv's op
+            takes a batch of equal query lists). Defaults to None.
 
     Returns:
         Tensor: (bs, num_query, num_heads * head_dims) in value's dtype.
     """
+    if value.is_cuda and query_batch is not None:
+        raise ValueError('deformable_sampling: packed queries '
+                         '(query_batch) are for the PyTorch path, not CUDA')
     if value.is_cuda:
         dtype = value.dtype
         if dtype not in (torch.float16, torch.float32):
@@ -138,7 +161,7 @@ def deformable_sampling(value: Tensor, spatial_shapes: Tensor,
         dtype = torch.promote_types(value.dtype, torch.float32)
         output = deformable_sampling_pytorch(
             value.to(dtype), spatial_shapes, locations.to(dtype),
-            weights.to(dtype))
+            weights.to(dtype), query_batch)
     return output.to(value.dtype)
 
 
@@ -204,12 +227,18 @@ class AnchoredDeformableAttention(MultiScaleDeformableAttention):
         grid = grid.expand(-1, self.num_levels, self.num_anchors, -1, -1)
         self.sampling_offsets.bias.data.copy_(grid.reshape(-1))
 
-    def forward(self, query: Tensor, value: Tensor, reference_points: Tensor,
-                spatial_shapes: Tensor, level_start_index: Tensor) -> Tensor:
+    def forward(self,
+                query: Tensor,
+                value: Tensor,
+                reference_points: Tensor,
+                spatial_shapes: Tensor,
+                level_start_index: Tensor,
+                query_batch: Optional[Tensor] = None) -> Tensor:
         """Attend from every query around its anchors in every level.
 
         Args:
-            query (Tensor): (bs, num_query, C) queries.
+            query (Tensor): (bs, num_query, C) queries; (1, num_query, C)
+                packed, with ``query_batch``.
             value (Tensor): (bs, num_value, C), levels flattened row-major
                 and concatenated.
             reference_points (Tensor): (bs, num_query, num_anchors, 2)
@@ -218,13 +247,17 @@ class AnchoredDeformableAttention(MultiScaleDeformableAttention):
             spatial_shapes (Tensor): (num_levels, 2) long ``(h, w)``.
             level_start_index (Tensor): (num_levels,) long offsets into
                 value.
+            query_batch (Tensor, optional): (num_query, ) long, the value
+                batch entry of each packed query (CPU only, see
+                :func:`deformable_sampling`). Defaults to None.
 
         Returns:
             Tensor: (bs, num_query, C) attention output (no residual).
         """
         bs, num_query, _ = query.shape
         num_value = value.shape[1]
-        value = self.value_proj(value).view(bs, num_value, self.num_heads, -1)
+        value = self.value_proj(value).view(value.shape[0], num_value,
+                                            self.num_heads, -1)
         offsets = self.sampling_offsets(query).view(bs, num_query,
                                                     self.num_heads,
                                                     self.num_levels,
@@ -238,5 +271,6 @@ class AnchoredDeformableAttention(MultiScaleDeformableAttention):
         locations = (reference_points.float()[:, :, None, None, :, None] +
                      offsets.float() / size).flatten(4, 5)
         output = deformable_sampling(value, spatial_shapes, level_start_index,
-                                     locations, weights, self.im2col_step)
+                                     locations, weights, self.im2col_step,
+                                     query_batch)
         return self.dropout(self.output_proj(output))

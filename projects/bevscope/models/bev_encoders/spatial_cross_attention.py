@@ -15,6 +15,8 @@ def select_camera_queries(ref: Tensor, valid: Tensor) -> Dict[str, Tensor]:
     A query belongs to a camera when at least one of its pillar points
     projects into it. The queries of each camera are packed first (in query
     order) into L = max hits over cameras slots; later slots are padding.
+    The same (camera, query) pairs are also given as one list without
+    padding (camera-major, then query order), for the PyTorch sampling.
 
     Args:
         ref (Tensor): (B, N, Q, D, 2) normalised pillar points per camera.
@@ -27,6 +29,10 @@ def select_camera_queries(ref: Tensor, valid: Tensor) -> Dict[str, Tensor]:
         - ``mask``: (B, N * L) bool, the slot holds a real query.
         - ``ref``: (B * N, L, D, 2) pillar points of every slot.
         - ``num_cams``: (B, Q) number of cameras that see each query.
+        - ``packed_query``: (M, ) long index into the (B * Q) queries of
+          each of the M (camera, query) pairs.
+        - ``packed_cam``: (M, ) long index into the (B * N) cameras.
+        - ``packed_ref``: (1, M, D, 2) pillar points of every pair.
     """
     batch, num_cams, num_query, depth, _ = ref.shape
     hits = valid.any(-1)
@@ -37,11 +43,15 @@ def select_camera_queries(ref: Tensor, valid: Tensor) -> Dict[str, Tensor]:
     mask = torch.arange(length, device=ref.device) < count.unsqueeze(-1)
     slot_ref = torch.gather(
         ref, 2, order[..., None, None].expand(-1, -1, -1, depth, 2))
+    b, n, q = hits.nonzero(as_tuple=True)  # row-major: camera-major
     return dict(
         index=order.reshape(batch, -1),
         mask=mask.reshape(batch, -1),
         ref=slot_ref.reshape(batch * num_cams, length, depth, 2),
-        num_cams=hits.sum(1))
+        num_cams=hits.sum(1),
+        packed_query=b * num_query + q,
+        packed_cam=b * num_cams + n,
+        packed_ref=ref[b, n, q].unsqueeze(0))
 
 
 class SpatialCrossAttention(BaseModule):
@@ -52,7 +62,10 @@ class SpatialCrossAttention(BaseModule):
     :class:`AnchoredDeformableAttention` around the projections of their
     pillar points in all feature levels of that camera; cameras ride on the
     batch axis. Each query takes the mean over the cameras that see it;
-    queries seen by none are left unchanged.
+    queries seen by none are left unchanged. Off CUDA the (camera, query)
+    pairs are attended as one list without the padding slots (cameras see
+    different numbers of queries); on CUDA as equal lists per camera, the
+    layout of mmcv's kernel.
 
     Args:
         embed_dims (int): Channels C. Defaults to 256.
@@ -102,6 +115,10 @@ class SpatialCrossAttention(BaseModule):
             Tensor: (B, Q, C) ``query`` plus the camera-averaged attention.
         """
         batch, num_query, channels = query.shape
+        if not value.is_cuda and 'packed_query' in cam_queries:
+            return self._forward_packed(query, query_pos, value,
+                                        spatial_shapes, level_start_index,
+                                        cam_queries)
         index = cam_queries['index'].unsqueeze(-1).expand(-1, -1, channels)
         slots = torch.gather(query + query_pos, 1, index)
         slot_ref = cam_queries['ref']
@@ -113,3 +130,24 @@ class SpatialCrossAttention(BaseModule):
                               channels).scatter_add_(1, index, out)
         num_cams = cam_queries['num_cams'].clamp(min=1).unsqueeze(-1)
         return query + total / num_cams.to(total.dtype)
+
+    def _forward_packed(self, query: Tensor, query_pos: Tensor, value: Tensor,
+                        spatial_shapes: Tensor, level_start_index: Tensor,
+                        cam_queries: Dict[str, Tensor]) -> Tensor:
+        """:meth:`forward` on the list of (camera, query) pairs."""
+        batch, num_query, channels = query.shape
+        index = cam_queries['packed_query']
+        slots = (query + query_pos).reshape(-1, channels).index_select(
+            0, index).unsqueeze(0)
+        out = self.attn(
+            slots,
+            value,
+            cam_queries['packed_ref'],
+            spatial_shapes,
+            level_start_index,
+            query_batch=cam_queries['packed_cam'])[0]
+        total = out.new_zeros(batch * num_query,
+                              channels).index_add_(0, index, out)
+        num_cams = cam_queries['num_cams'].clamp(min=1).unsqueeze(-1)
+        return query + total.view(batch, num_query, channels) / num_cams.to(
+            total.dtype)

@@ -55,6 +55,12 @@ def _pair_sum(dx: Tuple[Tensor, ...], dy: Tuple[Tensor, ...]) -> Tensor:
     return out.addcmul_(dx[2], dy[2])
 
 
+def _centred(row_pair: Tensor, sum_pair: Tensor) -> Tensor:
+    """81 x a window's co-moment from :func:`_pair_sum` of its rows' own
+    differences (3 x smaller) and of the differences between its rows."""
+    return _window_sum(row_pair, -2).mul_(3).add_(sum_pair)
+
+
 def _box_sum_adjoint(g: Tensor) -> Tensor:
     """Adjoint of ``t -> 3x3 window sums of reflect_pad(t)``.
 
@@ -78,9 +84,9 @@ class _SSIMFunction(torch.autograd.Function):
     """SSIM with a hand-written backward through the window statistics."""
 
     @staticmethod
-    def forward(ctx: FunctionCtx, x: Tensor, y: Tensor, c1: float,
-                c2: float) -> Tensor:
-        terms = SSIM.terms(x, y, c1, c2)
+    def forward(ctx: FunctionCtx, x: Tensor, y: Tensor, c1: float, c2: float,
+                y_stats: Optional[Dict[str, Tensor]]) -> Tensor:
+        terms = SSIM.terms(x, y, c1, c2, y_stats)
         ssim = terms['ssim']
         grad_x, grad_y = ctx.needs_input_grad[:2]
         # dS/dmu_x = 18 S (Sy (1/a - 1/b) - Sx (1/c - 1/d)),
@@ -122,7 +128,7 @@ class _SSIMFunction(torch.autograd.Function):
             g = _box_sum_adjoint(grad * q_mean).addcmul(own, r_sq, value=-1)
             g.addcmul_(other, r_xy)
             grads.append(_sum_to(g, own.shape))
-        return grads[0], grads[1], None, None
+        return grads[0], grads[1], None, None, None
 
 
 def _sum_to(t: Tensor, shape: torch.Size) -> Tensor:
@@ -161,7 +167,38 @@ class SSIM(nn.Module):
         self.c2 = c2
 
     @staticmethod
-    def terms(x: Tensor, y: Tensor, c1: float, c2: float) -> Dict[str, Tensor]:
+    def stats(img: Tensor) -> Dict[str, Tensor]:
+        """The window statistics of one input, for :meth:`terms`.
+
+        A target compared with several sources (scales, losses) can have
+        them computed once and passed as ``y_stats``.
+
+        Args:
+            img (Tensor): (..., H, W) image.
+
+        Returns:
+            dict[str, Tensor]: ``sum`` (window sums), ``var`` (81 x the
+            window variance), ``diffs`` and ``row_diffs`` (the in-row and
+            between-row differences the covariance needs).
+        """
+        padded = _pad_reflect(img)
+        diffs = _window_diffs(padded, -1)
+        row_sum = _window_sum(padded, -1)
+        row_diffs = _window_diffs(row_sum, -2)
+        return dict(
+            sum=_window_sum(row_sum, -2),
+            var=_centred(
+                _pair_sum(diffs, diffs), _pair_sum(row_diffs, row_diffs)),
+            diffs=diffs,
+            row_diffs=row_diffs)
+
+    @staticmethod
+    def terms(
+            x: Tensor,
+            y: Tensor,
+            c1: float,
+            c2: float,
+            y_stats: Optional[Dict[str, Tensor]] = None) -> Dict[str, Tensor]:
         """SSIM and its four factors, in units of the window sums.
 
         With window sums ``Sx = 9 mu_x`` and centred sums ``Vx = 81 var_x``,
@@ -174,28 +211,20 @@ class SSIM(nn.Module):
             y (Tensor): (..., H, W) image.
             c1 (float): Luminance stabiliser.
             c2 (float): Contrast-structure stabiliser.
+            y_stats (dict, optional): :meth:`stats` of ``y``, computed
+                beforehand. Defaults to None (computed here).
 
         Returns:
             dict[str, Tensor]: ``ssim``, ``a``, ``b``, ``c``, ``d`` of the
             broadcast shape, ``sum_x`` and ``sum_y`` of their inputs'.
         """
-        stats = []
-        for img in (x, y):
-            padded = _pad_reflect(img)
-            diffs = _window_diffs(padded, -1)
-            row_sum = _window_sum(padded, -1)
-            stats.append((row_sum, diffs, _window_diffs(row_sum, -2)))
-        (row_x, dx, rdx), (row_y, dy, rdy) = stats
-
-        def centred(row_pair: Tensor, sum_pair: Tensor) -> Tensor:
-            # 81 * co-moment: 3 x (rows' own, 3 x smaller) + between rows
-            return _window_sum(row_pair, -2).mul_(3).add_(sum_pair)
-
-        var = (
-            centred(_pair_sum(dx, dx), _pair_sum(rdx, rdx)) +
-            centred(_pair_sum(dy, dy), _pair_sum(rdy, rdy)))
-        cov = centred(_pair_sum(dx, dy), _pair_sum(rdx, rdy))
-        sum_x, sum_y = _window_sum(row_x, -2), _window_sum(row_y, -2)
+        sx = SSIM.stats(x)
+        sy = SSIM.stats(y) if y_stats is None else y_stats
+        var = sx['var'] + sy['var']
+        cov = _centred(
+            _pair_sum(sx['diffs'], sy['diffs']),
+            _pair_sum(sx['row_diffs'], sy['row_diffs']))
+        sum_x, sum_y = sx['sum'], sy['sum']
         a = (sum_x * sum_y).mul_(2).add_(81 * c1)
         b = cov.mul_(2).add_(81 * c2)
         c = (sum_x * sum_x + sum_y * sum_y).add_(81 * c1)
@@ -203,21 +232,29 @@ class SSIM(nn.Module):
         ssim = (a * b).div_(c * d)
         return dict(ssim=ssim, a=a, b=b, c=c, d=d, sum_x=sum_x, sum_y=sum_y)
 
-    def forward(self, x: Tensor, y: Tensor) -> Tensor:
+    def forward(self,
+                x: Tensor,
+                y: Tensor,
+                y_stats: Optional[Dict[str, Tensor]] = None) -> Tensor:
         """Compute the SSIM map.
 
         Args:
             x (Tensor): (..., C, H, W) image, broadcastable with ``y``.
             y (Tensor): (..., C, H, W) image.
+            y_stats (dict, optional): :meth:`stats` of ``y`` (which then
+                must not require grad). Defaults to None.
 
         Returns:
             Tensor: SSIM in [-1, 1] of the broadcast shape of x and y, 1 for
             identical windows.
         """
+        if y_stats is not None and y.requires_grad:
+            raise ValueError('SSIM: y_stats are for an input without '
+                             'gradient; y requires grad')
         if torch.is_grad_enabled() and (x.requires_grad or y.requires_grad):
-            return _SSIMFunction.apply(x, y, self.c1, self.c2)
+            return _SSIMFunction.apply(x, y, self.c1, self.c2, y_stats)
         with torch.no_grad():
-            return self.terms(x, y, self.c1, self.c2)['ssim']
+            return self.terms(x, y, self.c1, self.c2, y_stats)['ssim']
 
 
 def min_reprojection(
@@ -262,6 +299,23 @@ def min_reprojection(
         index=index,
         counted=counted,
         automask=warped_wins & counted)
+
+
+def _column_bands(cols: List[bool], width: int) -> List[Tuple[int, int]]:
+    """The runs of True columns, each widened by the SSIM window's one
+    column each side, as ``[start, stop)`` ranges; runs whose widened
+    ranges would touch are merged (a widened column is never a True one
+    of another run, so separate bands may share it)."""
+    bands: List[Tuple[int, int]] = []
+    for x, on in enumerate(cols):
+        if not on:
+            continue
+        start, stop = max(x - 1, 0), min(x + 2, width)
+        if bands and start <= bands[-1][1]:
+            bands[-1] = (bands[-1][0], stop)
+        else:
+            bands.append((start, stop))
+    return bands
 
 
 def _as_list(x: Optional[MultiScale], n: int, name: str) -> List:
@@ -310,23 +364,79 @@ class PhotometricLoss(nn.Module):
         self.loss_weight = loss_weight
         self.ssim = SSIM()
 
-    def error(self, pred: Tensor, target: Tensor) -> Dict[str, Tensor]:
+    def error(
+            self,
+            pred: Tensor,
+            target: Tensor,
+            target_stats: Optional[Dict[str,
+                                        Tensor]] = None) -> Dict[str, Tensor]:
         """Photometric error ``pe`` and SSIM, averaged over channels.
 
         Args:
             pred (Tensor): (B, S, C, H, W) images.
             target (Tensor): (B, C, H, W) target image.
+            target_stats (dict, optional): ``SSIM.stats`` of
+                ``target[:, None]``, shared by the calls of one target.
+                Defaults to None (computed here).
 
         Returns:
             dict: ``pe`` (B, S, 1, H, W) and ``ssim`` (B, S, 1, H, W).
         """
         target = target.unsqueeze(1)
-        ssim = self.ssim(pred, target)
+        ssim = self.ssim(pred, target, target_stats)
         dssim = ((1 - ssim) / 2).clamp(0, 1)
         l1 = (pred - target).abs()
         pe = self.alpha * dssim + (1 - self.alpha) * l1
         return dict(
             pe=pe.mean(2, keepdim=True), ssim=ssim.mean(2, keepdim=True))
+
+    def warped_error(self,
+                     warped: Tensor,
+                     target: Tensor,
+                     valid: Optional[Tensor] = None,
+                     target_stats: Optional[Dict[str, Tensor]] = None,
+                     max_share: float = 0.75) -> Tensor:
+        """``error(warped, target)['pe']`` where it can count.
+
+        Where ``valid`` confines a source to bands of columns (a neighbour
+        camera's view covers its overlap only: a band at one edge of each
+        target, together about a third of the width), its error is
+        computed on those bands plus one column each side, the SSIM
+        window's reach, and is 0 outside (where the warp is invalid and
+        never counted). Inside the band the values, and the
+        gradients everywhere, are those of the whole image: the window of
+        every valid pixel sees the same neighbours, and reflection padding
+        only meets a true image border or a column outside the band.
+
+        Args:
+            warped (Tensor): (B, S, C, H, W) warped sources.
+            target (Tensor): (B, C, H, W) target image.
+            valid (Tensor, optional): (B, S, 1, H, W) bool. Defaults to
+                None (whole images).
+            target_stats (dict, optional): ``SSIM.stats`` of the whole
+                target, used when the whole width is computed.
+            max_share (float): Crop only when the bands cover less than
+                this share of the S images' columns. Defaults to 0.75.
+
+        Returns:
+            Tensor: (B, S, 1, H, W) photometric error.
+        """
+        if valid is None:
+            return self.error(warped, target, target_stats)['pe']
+        width = warped.shape[-1]
+        columns = valid.flatten(2, 3).any(2).any(0)  # (S, W)
+        bands = [_column_bands(cols, width) for cols in columns.tolist()]
+        cropped = sum(b - a for source in bands for a, b in source)
+        if cropped >= max_share * width * len(bands) or not cropped:
+            # (nothing valid: the whole computation keeps the graph)
+            return self.error(warped, target, target_stats)['pe']
+        pe = warped.new_zeros(warped.shape[:2] + (1, ) + warped.shape[-2:])
+        for s, source in enumerate(bands):
+            for a, b in source:
+                pe[:, s:s + 1, ...,
+                   a:b] = self.error(warped[:, s:s + 1, ..., a:b],
+                                     target[..., a:b])['pe']
+        return pe
 
     def forward(self,
                 target: Tensor,
@@ -382,15 +492,19 @@ class PhotometricLoss(nn.Module):
         _check('identity', adjacent, (b, None, 3, h, w), '(B, S_t, 3, H, W)')
         with no_autocast(target):
             target = at_least_fp32(target)
+            # the target's window statistics, once for all its comparisons
+            stats = None if target.requires_grad else SSIM.stats(
+                target.unsqueeze(1))
             id_err = adj_err = None
             if identity is not None:
-                id_err = self.error(at_least_fp32(identity), target)
+                id_err = self.error(at_least_fp32(identity), target, stats)
             if adjacent is not None:
                 adj_err = id_err if adjacent is identity else self.error(
-                    at_least_fp32(adjacent), target)
+                    at_least_fp32(adjacent), target, stats)
             losses, maps = [], []
             for warped_s, valid_s in zip(scales, valids):
-                pe = self.error(at_least_fp32(warped_s), target)['pe']
+                pe = self.warped_error(
+                    at_least_fp32(warped_s), target, valid_s, stats)
                 result = min_reprojection(
                     pe, valid_s, None if id_err is None else id_err['pe'])
                 if adj_err is not None:
@@ -531,6 +645,12 @@ class AdaptivePhotometricLoss(PhotometricLoss):
         # no valid temporal candidate: the frame that looks most alike
         best = torch.where(
             torch.isinf(best).all(1, keepdim=True), adj_err['pe'], best)
-        frame = best.argmin(1, keepdim=True)
-        sim = adj_err['ssim'].gather(1, frame).squeeze(1).clamp(0, 1)
+        # the first frame of least error (argmin's choice), by comparisons:
+        # an argmin over a short dim 1 is several times slower on CPU
+        least, sim = best[:, 0], adj_err['ssim'][:, 0]
+        for k in range(1, best.shape[1]):
+            better = best[:, k] < least
+            least = torch.where(better, best[:, k], least)
+            sim = torch.where(better, adj_err['ssim'][:, k], sim)
+        sim = sim.clamp(0, 1)
         return 1 - sim if self.weight == 'one_minus_ssim' else sim

@@ -1,0 +1,100 @@
+"""Tiny model settings shared by the tests.
+
+Importable as ``tiny`` from every test (``tests/`` is on ``sys.path``, as
+the folder of the root ``conftest.py``). Everything here is a function or a
+constant that the caller copies, so no test changes another's settings.
+"""
+import copy
+
+#: ResNet-18 layout at 1/8 of the channels.
+RESNET = dict(type='mmdet.ResNet', depth=18, base_channels=8, norm_eval=False)
+#: The BEV of the tiny rigs: 40 m x 40 m around the ego car.
+PC_RANGE = [-20., -20., -2., 20., 20., 4.]
+
+
+def bevformer(**kwargs) -> dict:
+    """A one-layer BEVFormer encoder (16 channels, 8x8 BEV, one level)."""
+    cfg = dict(
+        type='BEVFormerEncoder',
+        embed_dims=16,
+        bev_h=8,
+        bev_w=8,
+        pc_range=list(PC_RANGE),
+        num_layers=1,
+        num_heads=2,
+        num_levels=1,
+        num_points_in_pillar=2,
+        num_points_spatial=2,
+        num_points_temporal=2,
+        feedforward_channels=32,
+        dropout=0.0)
+    cfg.update(kwargs)
+    return cfg
+
+
+def depth_head(**kwargs) -> dict:
+    """ScopeHead with one transformer layer and a narrow decoder."""
+    return dict(
+        dict(
+            type='ScopeHead',
+            patch_size=4,
+            grid=(2, 3),
+            num_layers=1,
+            head_dims=8,
+            dec_channels=(4, 8, 8, 16, 16)), **kwargs)
+
+
+def pose_net() -> dict:
+    """The pose net on the tiny ResNet (6 input channels: two frames)."""
+    return dict(
+        type='SurroundPoseNet',
+        encoder=dict(RESNET, in_channels=6, out_indices=(3, )),
+        encoder_channels=64,
+        dec_channels=16)
+
+
+def bevscope(cam_names, bev_encoder, neck_channels=16, **kwargs) -> dict:
+    """A BEVScope config from the pieces above; ``kwargs`` override keys.
+
+    Args:
+        cam_names (list[str]): The cameras.
+        bev_encoder (dict, optional): The encoder (None: camera-only, which
+            also drops the neck).
+        neck_channels (int): FPN output channels (the encoder's input).
+    """
+    cfg = dict(
+        type='BEVScope',
+        cam_names=list(cam_names),
+        backbone=dict(RESNET, out_indices=(0, 1, 2, 3)),
+        img_neck=None if bev_encoder is None else dict(
+            type='mmdet.FPN',
+            out_channels=neck_channels,
+            start_level=3,
+            num_outs=1),
+        bev_encoder=copy.deepcopy(bev_encoder),
+        depth_head=depth_head(),
+        pose_net=pose_net(),
+        photometric_loss=dict(type='AdaptivePhotometricLoss'),
+        smooth_loss=dict(type='SmoothnessLoss', loss_weight=1e-3))
+    cfg.update(kwargs)
+    return cfg
+
+
+def synthetic_overrides() -> dict:
+    """``model`` overrides that shrink configs/bevscope_bevformer_synthetic
+    .py to the tiny sizes (merge with ``cfg.merge_from_dict``)."""
+    encoder = bevformer()
+    for key in ('type', 'pc_range', 'num_levels'):
+        encoder.pop(key)  # the config's own
+    return dict(
+        backbone=dict(base_channels=8),
+        img_neck=dict(out_channels=16),
+        bev_encoder=encoder,
+        depth_head={
+            k: v
+            for k, v in depth_head().items() if k != 'type'
+        },
+        pose_net=dict(
+            encoder=dict(base_channels=8),
+            encoder_channels=64,
+            dec_channels=16))
