@@ -15,7 +15,7 @@ runs = [
 ]
 claims = [
     dict(
-        claim='joint training keeps the depth of depth-only training',
+        claim='joint training helps depth',
         better='joint',
         worse='depth only',
         subset='',

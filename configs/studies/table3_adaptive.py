@@ -35,4 +35,23 @@ claims = [
         worse='plain photometric',
         subset='',
         metric='abs_rel'),
+    # the prose's reading of S (attend less to changing pixels)
+    dict(
+        claim='the adaptive loss, read as S, helps on dynamic scenes',
+        better='adaptive, SSIM',
+        worse='plain photometric',
+        subset='dynamic',
+        metric='abs_rel'),
+    dict(
+        claim='the adaptive loss, read as S, helps on moving objects',
+        better='adaptive, SSIM',
+        worse='plain photometric',
+        subset='moving_objects',
+        metric='abs_rel'),
+    dict(
+        claim='the adaptive loss, read as S, helps on all samples',
+        better='adaptive, SSIM',
+        worse='plain photometric',
+        subset='',
+        metric='abs_rel'),
 ]

@@ -19,6 +19,8 @@ from .utils import masked_mean
 
 MultiScale = Union[Tensor, Sequence[Tensor]]
 LossOutput = Union[Tensor, Tuple[Tensor, Dict[str, MultiScale]]]
+#: An input's window statistics, :meth:`SSIM.stats`.
+Stats = Dict[str, Tensor]
 
 
 def _pad_reflect(t: Tensor) -> Tensor:
@@ -85,7 +87,7 @@ class _SSIMFunction(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx: FunctionCtx, x: Tensor, y: Tensor, c1: float, c2: float,
-                y_stats: Optional[Dict[str, Tensor]]) -> Tensor:
+                y_stats: Optional[Stats]) -> Tensor:
         terms = SSIM.terms(x, y, c1, c2, y_stats)
         ssim = terms['ssim']
         grad_x, grad_y = ctx.needs_input_grad[:2]
@@ -193,12 +195,11 @@ class SSIM(nn.Module):
             row_diffs=row_diffs)
 
     @staticmethod
-    def terms(
-            x: Tensor,
-            y: Tensor,
-            c1: float,
-            c2: float,
-            y_stats: Optional[Dict[str, Tensor]] = None) -> Dict[str, Tensor]:
+    def terms(x: Tensor,
+              y: Tensor,
+              c1: float,
+              c2: float,
+              y_stats: Optional[Stats] = None) -> Dict[str, Tensor]:
         """SSIM and its four factors, in units of the window sums.
 
         With window sums ``Sx = 9 mu_x`` and centred sums ``Vx = 81 var_x``,
@@ -235,7 +236,7 @@ class SSIM(nn.Module):
     def forward(self,
                 x: Tensor,
                 y: Tensor,
-                y_stats: Optional[Dict[str, Tensor]] = None) -> Tensor:
+                y_stats: Optional[Stats] = None) -> Tensor:
         """Compute the SSIM map.
 
         Args:
@@ -364,12 +365,10 @@ class PhotometricLoss(nn.Module):
         self.loss_weight = loss_weight
         self.ssim = SSIM()
 
-    def error(
-            self,
-            pred: Tensor,
-            target: Tensor,
-            target_stats: Optional[Dict[str,
-                                        Tensor]] = None) -> Dict[str, Tensor]:
+    def error(self,
+              pred: Tensor,
+              target: Tensor,
+              target_stats: Optional[Stats] = None) -> Dict[str, Tensor]:
         """Photometric error ``pe`` and SSIM, averaged over channels.
 
         Args:
@@ -394,7 +393,7 @@ class PhotometricLoss(nn.Module):
                      warped: Tensor,
                      target: Tensor,
                      valid: Optional[Tensor] = None,
-                     target_stats: Optional[Dict[str, Tensor]] = None,
+                     target_stats: Optional[Stats] = None,
                      max_share: float = 0.75) -> Tensor:
         """``error(warped, target)['pe']`` where it can count.
 
