@@ -276,6 +276,9 @@ def _write_atomic(text: str, path: str) -> None:
     try:
         with os.fdopen(fd, 'w') as f:
             f.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's file is private (0600)
         os.replace(tmp, path)
     except BaseException:
         os.unlink(tmp)
