@@ -259,8 +259,11 @@ def warp_sources(src: Tensor,
         proj = (K_src.to(points.dtype) @ T_src_from_tgt.to(points.dtype))
         cam = (proj[:, :, :3].reshape(b, s * 3, 4) @ points).view(
             b, s, 3, h * w)
-        z = cam[:, :, 2]
-        pix = cam[:, :, :2] / z.clamp(min=eps).unsqueeze(2)
+        # split, not indexed: the backward concatenates the two parts'
+        # gradients instead of zero-filling a full-size one for each
+        xy, z = cam.split([2, 1], dim=2)
+        pix = xy / z.clamp(min=eps)
+        z = z.squeeze(2)
         grid = pixels_to_grid(pix.transpose(2, 3), h, w)
     valid = (grid.abs() <= 1).all(dim=-1) & (z > 0)
     src32 = at_least_fp32(src)
