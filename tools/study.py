@@ -53,18 +53,17 @@ import sys
 import tempfile
 import threading
 import time
-import warnings
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Dict, List, Optional, Sequence
-
-# as projects.bevscope does; mmengine is imported first here
-warnings.filterwarnings(
-    'ignore', message='pkg_resources is deprecated', category=UserWarning)
-from mmengine.config import Config, DictAction  # noqa: E402
 
 ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
 if ROOT not in sys.path:  # so that custom_imports finds projects.bevscope
     sys.path.insert(0, ROOT)
+
+# isort: off
+import projects.bevscope  # noqa: E402,F401 (first: its warning filters)
+from mmengine.config import Config, DictAction  # noqa: E402
+# isort: on
 
 #: Metric names that improve downwards; the others (a1, a2, a3) upwards.
 LOWER_IS_BETTER = ('abs_rel', 'sq_rel', 'rmse', 'rmse_log')

@@ -322,15 +322,12 @@ def test_packed_spatial_attention_equals_the_padded_layout():
                       depth) < torch.tensor([0.1, 0.5,
                                              0.9]).view(1, cams, 1, 1)
     seen[:, :, :5] = False  # queries no camera sees
-    cam_queries = select_camera_queries(
-        torch.rand(batch, cams, num_query, depth, 2, dtype=torch.float64),
-        seen)
+    ref = torch.rand(batch, cams, num_query, depth, 2, dtype=torch.float64)
+    cam_queries = select_camera_queries(ref, seen, packed=True)
+    padded = select_camera_queries(ref, seen)
+    assert 'index' not in cam_queries and 'packed_query' not in padded
     counts = seen.any(-1).sum(-1)
     assert counts.min() * 3 < counts.max()
-    padded = {
-        k: v
-        for k, v in cam_queries.items() if not k.startswith('packed')
-    }
     shapes = torch.tensor([[4, 6], [2, 3]])
     start = torch.tensor([0, 24])
     query = torch.randn(batch, num_query, channels, dtype=torch.float64)

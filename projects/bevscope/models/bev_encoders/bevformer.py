@@ -257,7 +257,8 @@ class BEVFormerEncoder(BaseBEVEncoder):
         proj = project_points(points.view(-1, 3), lidar2img, img_shape)
         img['cam_queries'] = select_camera_queries(
             proj['ref'].view(batch, num_cams, num_query, -1, 2),
-            proj['valid'].view(batch, num_cams, num_query, -1))
+            proj['valid'].view(batch, num_cams, num_query, -1),
+            packed=device.type != 'cuda')  # mmcv's CUDA kernel: padded
         prev_bev = None
         if history is not None:
             prev_bev = align_prev_bev(history, curr2prev, self.pc_range)

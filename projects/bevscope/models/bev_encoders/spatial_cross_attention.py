@@ -9,33 +9,47 @@ from torch import Tensor
 from .anchored_deformable_attention import AnchoredDeformableAttention
 
 
-def select_camera_queries(ref: Tensor, valid: Tensor) -> Dict[str, Tensor]:
+def select_camera_queries(ref: Tensor,
+                          valid: Tensor,
+                          packed: bool = False) -> Dict[str, Tensor]:
     """Gather, for every camera, the BEV queries whose pillar it sees.
 
     A query belongs to a camera when at least one of its pillar points
-    projects into it. The queries of each camera are packed first (in query
-    order) into L = max hits over cameras slots; later slots are padding.
-    The same (camera, query) pairs are also given as one list without
-    padding (camera-major, then query order), for the PyTorch sampling.
+    projects into it. Two layouts of the (camera, query) pairs: padded, the
+    queries of each camera first (in query order) in L = max hits over
+    cameras slots, later slots padding (the layout of mmcv's CUDA kernel);
+    or ``packed``, one list of the M pairs without padding (camera-major,
+    then query order), for the PyTorch sampling.
 
     Args:
         ref (Tensor): (B, N, Q, D, 2) normalised pillar points per camera.
         valid (Tensor): (B, N, Q, D) bool, the point is seen by the camera.
+        packed (bool): Give the packed layout. Defaults to False.
 
     Returns:
-        dict[str, Tensor]:
+        dict[str, Tensor]: ``num_cams`` (B, Q), the number of cameras that
+        see each query, and padded:
 
         - ``index``: (B, N * L) long query index of every slot.
         - ``mask``: (B, N * L) bool, the slot holds a real query.
         - ``ref``: (B * N, L, D, 2) pillar points of every slot.
-        - ``num_cams``: (B, Q) number of cameras that see each query.
+
+        or packed:
+
         - ``packed_query``: (M, ) long index into the (B * Q) queries of
-          each of the M (camera, query) pairs.
+          each pair.
         - ``packed_cam``: (M, ) long index into the (B * N) cameras.
         - ``packed_ref``: (1, M, D, 2) pillar points of every pair.
     """
     batch, num_cams, num_query, depth, _ = ref.shape
     hits = valid.any(-1)
+    if packed:
+        b, n, q = hits.nonzero(as_tuple=True)  # row-major: camera-major
+        return dict(
+            num_cams=hits.sum(1),
+            packed_query=b * num_query + q,
+            packed_cam=b * num_cams + n,
+            packed_ref=ref[b, n, q].unsqueeze(0))
     count = hits.sum(-1)
     length = max(int(count.max()), 1)
     order = torch.sort(
@@ -43,15 +57,11 @@ def select_camera_queries(ref: Tensor, valid: Tensor) -> Dict[str, Tensor]:
     mask = torch.arange(length, device=ref.device) < count.unsqueeze(-1)
     slot_ref = torch.gather(
         ref, 2, order[..., None, None].expand(-1, -1, -1, depth, 2))
-    b, n, q = hits.nonzero(as_tuple=True)  # row-major: camera-major
     return dict(
         index=order.reshape(batch, -1),
         mask=mask.reshape(batch, -1),
         ref=slot_ref.reshape(batch * num_cams, length, depth, 2),
-        num_cams=hits.sum(1),
-        packed_query=b * num_query + q,
-        packed_cam=b * num_cams + n,
-        packed_ref=ref[b, n, q].unsqueeze(0))
+        num_cams=hits.sum(1))
 
 
 class SpatialCrossAttention(BaseModule):
@@ -62,10 +72,11 @@ class SpatialCrossAttention(BaseModule):
     :class:`AnchoredDeformableAttention` around the projections of their
     pillar points in all feature levels of that camera; cameras ride on the
     batch axis. Each query takes the mean over the cameras that see it;
-    queries seen by none are left unchanged. Off CUDA the (camera, query)
-    pairs are attended as one list without the padding slots (cameras see
-    different numbers of queries); on CUDA as equal lists per camera, the
-    layout of mmcv's kernel.
+    queries seen by none are left unchanged. It runs the layout that
+    :func:`select_camera_queries` gave: padded (equal lists per camera, for
+    mmcv's CUDA kernel) or packed (one list without the padding slots that
+    the cameras seeing fewer queries would carry; the encoder packs off
+    CUDA).
 
     Args:
         embed_dims (int): Channels C. Defaults to 256.
@@ -115,7 +126,7 @@ class SpatialCrossAttention(BaseModule):
             Tensor: (B, Q, C) ``query`` plus the camera-averaged attention.
         """
         batch, num_query, channels = query.shape
-        if not value.is_cuda and 'packed_query' in cam_queries:
+        if 'packed_query' in cam_queries:
             return self._forward_packed(query, query_pos, value,
                                         spatial_shapes, level_start_index,
                                         cam_queries)
