@@ -34,6 +34,8 @@ setup(
     long_description_content_type='text/markdown',
     license='Apache-2.0',
     packages=find_packages(include=['projects', 'projects.*']),
+    # the CPU kernel's source, compiled on first use (projects.bevscope.ops)
+    package_data={'projects.bevscope.ops': ['*.cpp']},
     python_requires='>=3.8',
     install_requires=read_requirements(),
     extras_require={'tests': ['pytest', 'flake8', 'isort', 'yapf']},

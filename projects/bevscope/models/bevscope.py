@@ -254,7 +254,8 @@ class BEVScope(Base3DDetector):
             self.spatial_loss = PhotometricLoss(
                 alpha=self.photometric_loss.alpha,
                 automask=False,
-                loss_weight=spatial_weight)
+                loss_weight=spatial_weight,
+                cpu_kernel=self.photometric_loss.cpu_kernel)
         self.smooth_loss = MODELS.build(smooth_loss)
         self.pose_loss = None if pose_loss is None else MODELS.build(pose_loss)
         self.depth_cons_loss = None if depth_cons_loss is None else \

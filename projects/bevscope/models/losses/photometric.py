@@ -14,6 +14,7 @@ from mmdet3d.registry import MODELS
 from torch import Tensor, nn
 from torch.autograd.function import FunctionCtx, once_differentiable
 
+from ...ops import photometric_cpu
 from ..geometry import at_least_fp32, no_autocast
 from .utils import masked_mean
 
@@ -131,6 +132,35 @@ class _SSIMFunction(torch.autograd.Function):
             g.addcmul_(other, r_xy)
             grads.append(_sum_to(g, own.shape))
         return grads[0], grads[1], None, None, None
+
+
+class _FusedErrorFunction(torch.autograd.Function):
+    """``PhotometricLoss.error`` by the compiled CPU kernel
+    (``projects/bevscope/ops/photometric_cpu.cpp``): one pass forward, one
+    backward, the gradient of the warped images only."""
+
+    @staticmethod
+    def forward(ctx: FunctionCtx, pred: Tensor, target: Tensor, alpha: float,
+                c1: float, c2: float) -> Tuple[Tensor, Tensor]:
+        kernel = photometric_cpu()
+        need_grad = ctx.needs_input_grad[0]
+        pred = pred.contiguous()
+        target = target.unsqueeze(1).contiguous()
+        out = kernel.forward(pred, target, alpha, c1, c2, need_grad)
+        if need_grad:
+            ctx.save_for_backward(pred, target, out[2])
+            ctx.alpha = alpha
+        ctx.mark_non_differentiable(out[1])
+        return out[0], out[1]
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx: FunctionCtx, grad_pe: Tensor,
+                 grad_ssim: Optional[Tensor]) -> Tuple[Optional[Tensor], ...]:
+        pred, target, factors = ctx.saved_tensors
+        grad = photometric_cpu().backward(grad_pe, pred, target, factors,
+                                          ctx.alpha)
+        return grad, None, None, None, None
 
 
 def _sum_to(t: Tensor, shape: torch.Size) -> Tensor:
@@ -350,12 +380,18 @@ class PhotometricLoss(nn.Module):
         automask (bool): Use the unwarped sources (``identity``) as extra
             candidates of the minimum. Defaults to True.
         loss_weight (float): Multiplies the loss. Defaults to 1.0.
+        cpu_kernel (bool): On the CPU, compute :meth:`error` of float32
+            images whose target needs no gradient with the compiled kernel
+            of ``projects/bevscope/ops`` (the same values to float
+            rounding, several times faster); elsewhere, or where it cannot
+            be built, the PyTorch formulation. Defaults to True.
     """
 
     def __init__(self,
                  alpha: float = 0.85,
                  automask: bool = True,
-                 loss_weight: float = 1.0) -> None:
+                 loss_weight: float = 1.0,
+                 cpu_kernel: bool = True) -> None:
         super().__init__()
         if not 0 <= alpha <= 1:
             raise ValueError(f'{type(self).__name__}: alpha must lie in '
@@ -363,7 +399,17 @@ class PhotometricLoss(nn.Module):
         self.alpha = alpha
         self.automask = automask
         self.loss_weight = loss_weight
+        self.cpu_kernel = cpu_kernel
         self.ssim = SSIM()
+
+    def uses_kernel(self, pred: Tensor, target: Tensor) -> bool:
+        """Whether :meth:`error` of these inputs runs the CPU kernel."""
+        return (self.cpu_kernel and pred.device.type == 'cpu'
+                and target.device.type == 'cpu'
+                and pred.dtype == target.dtype == torch.float32
+                and not target.requires_grad and pred.dim() == 5
+                and min(pred.shape[-2:]) >= 2
+                and photometric_cpu() is not None)
 
     def error(self,
               pred: Tensor,
@@ -375,19 +421,26 @@ class PhotometricLoss(nn.Module):
             pred (Tensor): (B, S, C, H, W) images.
             target (Tensor): (B, C, H, W) target image.
             target_stats (dict, optional): ``SSIM.stats`` of
-                ``target[:, None]``, shared by the calls of one target.
-                Defaults to None (computed here).
+                ``target[:, None]``, shared by the calls of one target
+                (unused by the CPU kernel). Defaults to None (computed
+                here).
 
         Returns:
-            dict: ``pe`` (B, S, 1, H, W) and ``ssim`` (B, S, 1, H, W).
+            dict: ``pe`` (B, S, 1, H, W) and ``ssim`` (B, S, 1, H, W), the
+            latter without gradient (it serves the adaptive weight).
         """
+        if self.uses_kernel(pred, target):
+            pe, ssim = _FusedErrorFunction.apply(pred, target, self.alpha,
+                                                 self.ssim.c1, self.ssim.c2)
+            return dict(pe=pe, ssim=ssim)
         target = target.unsqueeze(1)
         ssim = self.ssim(pred, target, target_stats)
         dssim = ((1 - ssim) / 2).clamp(0, 1)
         l1 = (pred - target).abs()
         pe = self.alpha * dssim + (1 - self.alpha) * l1
         return dict(
-            pe=pe.mean(2, keepdim=True), ssim=ssim.mean(2, keepdim=True))
+            pe=pe.mean(2, keepdim=True),
+            ssim=ssim.detach().mean(2, keepdim=True))
 
     def warped_error(self,
                      warped: Tensor,
@@ -492,8 +545,11 @@ class PhotometricLoss(nn.Module):
         with no_autocast(target):
             target = at_least_fp32(target)
             # the target's window statistics, once for all its comparisons
-            stats = None if target.requires_grad else SSIM.stats(
-                target.unsqueeze(1))
+            # (the CPU kernel computes them in its pass)
+            stats = None
+            if not (target.requires_grad
+                    or self.uses_kernel(target.unsqueeze(1), target)):
+                stats = SSIM.stats(target.unsqueeze(1))
             id_err = adj_err = None
             if identity is not None:
                 id_err = self.error(at_least_fp32(identity), target, stats)
@@ -546,6 +602,7 @@ class AdaptivePhotometricLoss(PhotometricLoss):
         loss_weight (float): Multiplies the loss. Defaults to 1.0.
         weight (str): ``'one_minus_ssim'`` (Eq. 7) or ``'ssim'``.
             Defaults to 'one_minus_ssim'.
+        cpu_kernel (bool): As :class:`PhotometricLoss`. Defaults to True.
     """
 
     WEIGHTS = ('one_minus_ssim', 'ssim')
@@ -554,8 +611,9 @@ class AdaptivePhotometricLoss(PhotometricLoss):
                  alpha: float = 0.85,
                  automask: bool = True,
                  loss_weight: float = 1.0,
-                 weight: str = 'one_minus_ssim') -> None:
-        super().__init__(alpha, automask, loss_weight)
+                 weight: str = 'one_minus_ssim',
+                 cpu_kernel: bool = True) -> None:
+        super().__init__(alpha, automask, loss_weight, cpu_kernel)
         if weight not in self.WEIGHTS:
             raise ValueError(f'AdaptivePhotometricLoss: weight must be one of '
                              f'{self.WEIGHTS}, got {weight!r}')

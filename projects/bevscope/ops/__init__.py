@@ -1,0 +1,77 @@
+"""BEVScope's own compiled CPU kernel, built on first use.
+
+``photometric_cpu.cpp`` fuses the photometric error (SSIM, L1 and their
+channel mean, forward and backward) into one pass over the image; on the
+CPU it replaces some fifty elementwise passes of the PyTorch formulation.
+It is compiled with ``torch.utils.cpp_extension.load`` (ninja and the C++
+compiler that mmcv's CPU ops need too) into torch's extension cache
+(``TORCH_EXTENSIONS_DIR``, by default ``~/.cache/torch_extensions``) the
+first time a loss needs it, about half a minute, and loaded from there after.
+Where it cannot be built the losses keep their PyTorch path, with one
+warning; ``BEVSCOPE_CPU_KERNEL=0`` turns it off.
+"""
+import glob
+import logging
+import os
+import os.path as osp
+from types import ModuleType
+from typing import Optional
+
+import torch
+from mmengine.logging import print_log
+
+_SOURCE = osp.join(osp.dirname(osp.abspath(__file__)), 'photometric_cpu.cpp')
+_state = dict(tried=False, module=None)
+
+
+def _openmp_flags() -> dict:
+    """Compile with OpenMP and link torch's own OpenMP runtime when it
+    ships one (pip wheels: ``torch/lib/libgomp-*.so.1``), so that the
+    kernel's threads are torch's (``torch.set_num_threads``)."""
+    torch_lib = osp.join(osp.dirname(torch.__file__), 'lib')
+    bundled = sorted(glob.glob(osp.join(torch_lib, 'libgomp*.so*')))
+    if bundled:
+        ldflags = [
+            f'-L{torch_lib}', f'-l:{osp.basename(bundled[0])}',
+            f'-Wl,-rpath,{torch_lib}'
+        ]
+    else:
+        ldflags = ['-fopenmp']
+    return dict(
+        extra_cflags=['-O3', '-fno-trapping-math', '-fopenmp'],
+        extra_ldflags=ldflags)
+
+
+def photometric_cpu() -> Optional[ModuleType]:
+    """The compiled photometric-error kernel, or None where unavailable.
+
+    Built (or loaded from the cache) on the first call; a failed build is
+    reported once and not retried in this process.
+
+    Returns:
+        module or None: With ``forward(x, y, alpha, c1, c2, need_grad)`` and
+        ``backward(grad, x, y, factors, alpha)``.
+    """
+    if _state['tried']:
+        return _state['module']
+    _state['tried'] = True
+    if os.environ.get('BEVSCOPE_CPU_KERNEL', '1') == '0':
+        return None
+    try:
+        from torch.utils.cpp_extension import load
+        _state['module'] = load(
+            name='bevscope_photometric_cpu',
+            sources=[_SOURCE],
+            verbose=False,
+            **_openmp_flags())
+    except Exception as err:  # no compiler, no ninja, a failed build
+        print_log(
+            f'BEVScope: the CPU photometric kernel ({_SOURCE}) could not '
+            f'be built, the PyTorch formulation is used: '
+            f'{type(err).__name__}: {err}',
+            logger='current',
+            level=logging.WARNING)
+    return _state['module']
+
+
+__all__ = ['photometric_cpu']

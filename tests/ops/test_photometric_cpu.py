@@ -1,0 +1,173 @@
+"""The compiled CPU photometric error equals an explicit-window reference."""
+import pytest
+import torch
+import torch.nn.functional as F
+
+from projects.bevscope.models.losses import (AdaptivePhotometricLoss,
+                                             PhotometricLoss)
+from projects.bevscope.ops import photometric_cpu
+
+pytestmark = pytest.mark.skipif(
+    photometric_cpu() is None, reason='the CPU kernel could not be built')
+
+
+def window_pe(x, y, alpha=0.85, c1=0.01**2, c2=0.03**2):
+    """pe and SSIM (channel means) from the nine shifted copies of each
+    reflection-padded image, centred statistics; (M, C, H, W) each, float64
+    autograd gives the reference gradient."""
+    h, w = x.shape[-2:]
+    px = F.pad(x, (1, 1, 1, 1), mode='reflect')
+    py = F.pad(y, (1, 1, 1, 1), mode='reflect')
+    wx = torch.stack(
+        [px[..., i:i + h, j:j + w] for i in range(3) for j in range(3)])
+    wy = torch.stack(
+        [py[..., i:i + h, j:j + w] for i in range(3) for j in range(3)])
+    mx, my = wx.mean(0), wy.mean(0)
+    vx, vy = ((wx - mx)**2).mean(0), ((wy - my)**2).mean(0)
+    cov = ((wx - mx) * (wy - my)).mean(0)
+    ssim = ((2 * mx * my + c1) * (2 * cov + c2) / ((mx**2 + my**2 + c1) *
+                                                   (vx + vy + c2)))
+    pe = alpha * ((1 - ssim) / 2).clamp(0, 1) + (1 - alpha) * (x - y).abs()
+    return pe.mean(1, keepdim=True), ssim.mean(1, keepdim=True)
+
+
+def sources_and_target(shape, seed, flat=False):
+    """float64 sources (P, S, C, H, W) near a target (P, C, H, W)."""
+    g = torch.Generator().manual_seed(seed)
+    p, s, c, h, w = shape
+    target = torch.rand(p, c, h, w, generator=g, dtype=torch.float64)
+    if flat:  # bright, nearly flat
+        target = 0.9 + 0.02 * target
+        noise = 0.01 * torch.rand(shape, generator=g, dtype=torch.float64)
+    else:
+        noise = 0.3 * torch.rand(
+            shape, generator=g, dtype=torch.float64) - 0.15
+    return target[:, None] + noise, target
+
+
+def reference(x, y, grad, alpha=0.85):
+    """window_pe per source, and d(sum(pe * grad)) / dx, in float64."""
+    x = x.clone().requires_grad_()
+    pe, ssim = zip(*[window_pe(x[:, s], y, alpha) for s in range(x.shape[1])])
+    pe, ssim = torch.stack(pe, 1), torch.stack(ssim, 1)
+    (pe * grad).sum().backward()
+    return pe.detach(), ssim.detach(), x.grad
+
+
+def kernel_error(x, y, grad, alpha=0.85):
+    """PhotometricLoss.error on the kernel path, float32."""
+    loss = PhotometricLoss(alpha=alpha)
+    x = x.float().requires_grad_()
+    y = y.float()
+    assert loss.uses_kernel(x, y)
+    out = loss.error(x, y)
+    (out['pe'] * grad.float()).sum().backward()
+    return out['pe'], out['ssim'], x.grad
+
+
+@pytest.mark.parametrize('shape,flat,alpha', [
+    ((2, 3, 3, 13, 17), False, 0.85),
+    ((2, 3, 3, 13, 17), True, 0.85),
+    ((1, 2, 3, 9, 12), False, 0.3),
+    ((1, 1, 3, 2, 2), False, 0.85),
+    ((3, 1, 1, 2, 5), False, 0.85),
+])
+def test_values_and_gradients_match_reference(shape, flat, alpha):
+    x, y = sources_and_target(shape, seed=sum(shape), flat=flat)
+    grad = torch.rand(
+        shape[:2] + (1, ) + shape[3:],
+        generator=torch.Generator().manual_seed(1),
+        dtype=torch.float64)
+    ref_pe, ref_ssim, ref_grad = reference(x, y, grad, alpha)
+    pe, ssim, gx = kernel_error(x, y, grad, alpha)
+    assert pe.shape == ref_pe.shape and gx.shape == x.shape
+    assert (pe.double() - ref_pe).abs().max() < 1e-6
+    assert (ssim.double() - ref_ssim).abs().max() < 1e-6
+    err = (gx.double() - ref_grad).abs().max() / ref_grad.abs().max()
+    if not flat:
+        assert err < 1e-6
+        return
+    # Bright flat windows (variances ~1e-4) amplify float32 rounding in
+    # the gradient, whichever formulation: no worse than PyTorch's.
+    loss = PhotometricLoss(alpha=alpha, cpu_kernel=False)
+    a = x.float().requires_grad_()
+    (loss.error(a, y.float())['pe'] * grad.float()).sum().backward()
+    torch_err = (a.grad.double() - ref_grad).abs().max() / ref_grad.abs().max()
+    assert err < 1e-4 and err <= 1.2 * torch_err
+
+
+def test_equals_the_pytorch_formulation():
+    """Kernel and PyTorch path of one loss module, values and gradients."""
+    x, y = sources_and_target((2, 2, 3, 24, 40), seed=3)
+    x, y = x.float(), y.float()
+    grad = torch.rand(2, 2, 1, 24, 40, generator=torch.Generator())
+    results = []
+    for cpu_kernel in (True, False):
+        loss = PhotometricLoss(cpu_kernel=cpu_kernel)
+        assert loss.uses_kernel(x, y) == cpu_kernel
+        a = x.clone().requires_grad_()
+        out = loss.error(a, y)
+        (out['pe'] * grad).sum().backward()
+        results.append((out['pe'], out['ssim'], a.grad))
+    for fast, slow in zip(*results):
+        assert torch.allclose(fast, slow, atol=1e-6, rtol=0)
+
+
+def test_identical_images_cost_nothing():
+    """SSIM of identical windows is exactly 1 (the adaptive weight's 1 - S
+    is exactly 0 on static regions), flat windows included."""
+    y = torch.rand(1, 3, 8, 10)
+    y[..., :4] = 0.5
+    loss = PhotometricLoss()
+    out = loss.error(y[:, None].clone(), y)
+    assert torch.equal(out['ssim'], torch.ones_like(out['ssim']))
+    assert torch.equal(out['pe'], torch.zeros_like(out['pe']))
+
+
+def test_sliced_sources_and_no_grad():
+    """Non-contiguous sources (the spatial term's column bands) and the
+    forward without gradient (identity frames) give the same values."""
+    x, y = sources_and_target((1, 2, 3, 12, 30), seed=4)
+    x, y = x.float(), y.float()
+    loss = PhotometricLoss()
+    band = x[:, 1:2, ..., 5:17]
+    assert not band.is_contiguous()
+    sliced = loss.error(band, y[..., 5:17])['pe']
+    assert torch.equal(sliced,
+                       loss.error(band.contiguous(), y[..., 5:17])['pe'])
+    with torch.no_grad():
+        plain = loss.error(x, y)['pe']
+    tracked = loss.error(x.clone().requires_grad_(), y)['pe']
+    assert torch.equal(plain, tracked.detach())
+    # the gradient reaches the sliced source in place
+    a = x.clone().requires_grad_()
+    loss.error(a[:, 1:2, ..., 5:17], y[..., 5:17])['pe'].sum().backward()
+    assert a.grad[:, 0].abs().sum() == 0 and a.grad[..., :5].abs().sum() == 0
+    assert a.grad[:, 1, ..., 5:17].abs().sum() > 0
+
+
+def test_where_the_kernel_is_not_used():
+    x = torch.rand(1, 1, 3, 6, 7)
+    y = torch.rand(1, 3, 6, 7)
+    loss = PhotometricLoss()
+    assert loss.uses_kernel(x, y)
+    assert not loss.uses_kernel(x.double(), y.double())
+    assert not loss.uses_kernel(x, y.clone().requires_grad_())
+    assert not PhotometricLoss(cpu_kernel=False).uses_kernel(x, y)
+    assert not AdaptivePhotometricLoss(cpu_kernel=False).uses_kernel(x, y)
+    # a target that needs a gradient takes the PyTorch path, and gets one
+    t = y.clone().requires_grad_()
+    loss.error(x, t)['pe'].sum().backward()
+    assert t.grad is not None and t.grad.abs().sum() > 0
+
+
+def test_kernel_checks_its_inputs():
+    kernel = photometric_cpu()
+    x = torch.rand(1, 2, 3, 6, 7)
+    with pytest.raises(RuntimeError, match='broadcast over S'):
+        kernel.forward(x, torch.rand(1, 3, 3, 6, 7), 0.85, 1e-4, 9e-4, False)
+    with pytest.raises(RuntimeError, match='float32'):
+        kernel.forward(x.double(), x.double(), 0.85, 1e-4, 9e-4, False)
+    with pytest.raises(RuntimeError, match='H, W >= 2'):
+        kernel.forward(x[..., :1].contiguous(), x[..., :1].contiguous(), 0.85,
+                       1e-4, 9e-4, False)
