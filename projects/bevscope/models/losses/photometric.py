@@ -482,13 +482,23 @@ class PhotometricLoss(nn.Module):
         if cropped >= max_share * width * len(bands) or not cropped:
             # (nothing valid: the whole computation keeps the graph)
             return self.error(warped, target, target_stats)['pe']
-        pe = warped.new_zeros(warped.shape[:2] + (1, ) + warped.shape[-2:])
-        for s, source in enumerate(bands):
-            for a, b in source:
-                pe[:, s:s + 1, ...,
-                   a:b] = self.error(warped[:, s:s + 1, ..., a:b],
-                                     target[..., a:b])['pe']
-        return pe
+        # split, not sliced: the backward concatenates the bands' gradients
+        # (zeros between them) instead of zero-filling a whole image for
+        # each band
+        per_source = []
+        for source, runs in zip(warped.split(1, dim=1), bands):
+            edges = [0] + [x for run in runs for x in run] + [width]
+            widths = [b - a for a, b in zip(edges[:-1], edges[1:])]
+            parts = []
+            for k, (src, tgt) in enumerate(
+                    zip(source.split(widths, -1), target.split(widths, -1))):
+                if k % 2:  # a band; the even parts lie between them
+                    parts.append(self.error(src, tgt)['pe'])
+                else:
+                    parts.append(
+                        src.new_zeros(src.shape[:2] + (1, ) + src.shape[-2:]))
+            per_source.append(torch.cat(parts, -1))
+        return torch.cat(per_source, 1)
 
     def forward(self,
                 target: Tensor,
