@@ -21,7 +21,8 @@ then reports
 * ``cached``: the same with the history cache hit (scene-ordered
   evaluation: the previous keyframe's state reused), for encoders with a
   history; ``infer / cached`` is what the cache saves;
-* ``train``: median time (s) of one optimizer step (loss, backward, Adam) on
+* ``train``: median time (s) of one optimizer step (loss, backward and the
+  config's ``optim_wrapper``, Adam) on
   the training frames and the history frame;
 * ``peak``: peak memory (MiB) of inference and of training. On CPU the
   growth of the process's peak resident set (``ru_maxrss``) over what it
@@ -298,6 +299,7 @@ def top_operators(fn, device: str, rows: int) -> str:
 def worker(args: argparse.Namespace) -> Dict[str, float]:
     """Measure one (size, variant) in this process."""
     from mmdet3d.registry import MODELS
+    from mmengine.optim import build_optim_wrapper
     from mmengine.registry import init_default_scope
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -317,7 +319,7 @@ def worker(args: argparse.Namespace) -> Dict[str, float]:
         k: v[:, :, frames] if k in FRAME_KEYS else v
         for k, v in train_in.items()
     }
-    optim = torch.optim.Adam(model.parameters(), lr=1e-4)
+    optim = build_optim_wrapper(model, cfg.optim_wrapper)
     det_head = getattr(model, 'det_head', None)
     num_classes = 0 if det_head is None else sum(det_head.num_classes)
 
@@ -326,9 +328,7 @@ def worker(args: argparse.Namespace) -> Dict[str, float]:
             train_in,
             samples(
                 cams, train_ids, h, w, num_classes=num_classes, device=device))
-        optim.zero_grad()
-        sum(losses.values()).backward()
-        optim.step()
+        optim.update_params(sum(losses.values()))
 
     @torch.no_grad()
     def infer():
