@@ -28,5 +28,11 @@ def test_loss_benchmark_precision_column():
     losses = load_tool('benchmark_losses')
     errors = losses.ssim_errors()
     assert errors['bevscope'] < 1e-6
+    if 'kernel' in errors:  # the CPU kernel could be built
+        assert errors['kernel'] < 1e-6
+        loss = losses.build('plain', 'kernel')
+        x = torch.rand(1, 1, 3, 5, 6)
+        assert loss.uses_kernel(x, x[:, 0])
+        assert not losses.build('plain', 'bevscope').uses_kernel(x, x[:, 0])
     # raw moments cancel in float32 on the flat images
     assert errors['one-pass'] > 1e-5 and errors['five-pass'] > 1e-5

@@ -3,9 +3,13 @@
     python tools/benchmark_losses.py --sizes 96x160 352x640
 
 One setting = one input size x one loss (plain / adaptive) x one SSIM:
-``bevscope`` (the shipped :class:`SSIM`: separable centred window
-statistics, each input's own computed on its own shape so a target's once
-for all its sources, hand-written backward), ``one-pass`` (the textbook
+``kernel`` (the losses' default on the CPU: the photometric error of
+``projects/bevscope/ops/photometric_cpu.cpp``, SSIM, L1 and channel mean
+fused, forward and backward; left out where it cannot be built),
+``bevscope`` (the PyTorch :class:`SSIM`, ``cpu_kernel=False``: separable
+centred window statistics, each input's own computed on its own shape so a
+target's once for all its sources, hand-written backward), ``one-pass`` (the
+textbook
 ``E[x^2] - E[x]^2`` form, the five local means from one ``avg_pool2d`` over
 the channel-stacked ``[x, y, x^2, y^2, xy]``, autograd; what shipped
 before) and ``five-pass`` (the same with one pooling per mean), everything
@@ -30,7 +34,8 @@ Reported per setting:
   allocation history.
 * ``err``: largest |SSIM - float64 reference| of each variant in float32
   on random and on bright, nearly flat images (where ``E[x^2] - E[x]^2``
-  cancels).
+  cancels); for ``kernel`` of the channel mean of SSIM, the only SSIM it
+  returns.
 """
 import argparse
 import json
@@ -41,7 +46,7 @@ import statistics
 import subprocess
 import sys
 import time
-from typing import Dict, Tuple
+from typing import Dict, Optional, Tuple
 
 import torch
 import torch.nn.functional as F
@@ -52,6 +57,7 @@ if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
 from projects.bevscope.models import losses  # noqa: E402
+from projects.bevscope.ops import photometric_cpu  # noqa: E402
 
 
 class OnePassSSIM(losses.SSIM):
@@ -67,8 +73,12 @@ class OnePassSSIM(losses.SSIM):
                 5, dim=1)
         return mu_x.clone(), mu_y.clone(), e_xx, e_yy, e_xy
 
-    def forward(self, x: Tensor, y: Tensor) -> Tensor:
-        """SSIM map of the broadcast shape of x and y."""
+    def forward(self,
+                x: Tensor,
+                y: Tensor,
+                y_stats: Optional[Dict[str, Tensor]] = None) -> Tensor:
+        """SSIM map of the broadcast shape of x and y (``y_stats``, the
+        shipped SSIM's precomputed target statistics, are not used)."""
         x, y = torch.broadcast_tensors(x, y)
         c, h, w = x.shape[-3:]
         mu_x, mu_y, e_xx, e_yy, e_xy = self.local_means(
@@ -135,19 +145,28 @@ def make_inputs(args: argparse.Namespace, h: int, w: int) -> Dict[str, object]:
     return dict(target=target, warped=warped, valid=valid, identity=raw)
 
 
-SSIMS = {
+#: The SSIM of each variant; ``kernel``'s is inside the compiled kernel.
+ALL_SSIMS = {
+    'kernel': None,
     'bevscope': losses.SSIM,
     'one-pass': OnePassSSIM,
     'five-pass': FivePassSSIM
+}
+SSIMS = {
+    name: cls
+    for name, cls in ALL_SSIMS.items()
+    if name != 'kernel' or photometric_cpu() is not None
 }
 
 
 def build(loss_name: str, ssim_name: str) -> losses.PhotometricLoss:
     """The loss to measure, with the SSIM variant swapped in."""
-    loss = (
-        losses.AdaptivePhotometricLoss()
-        if loss_name == 'adaptive' else losses.PhotometricLoss())
-    loss.ssim = SSIMS[ssim_name]()
+    cls = (
+        losses.AdaptivePhotometricLoss
+        if loss_name == 'adaptive' else losses.PhotometricLoss)
+    loss = cls(cpu_kernel=ssim_name == 'kernel')
+    if SSIMS[ssim_name] is not None:
+        loss.ssim = SSIMS[ssim_name]()
     return loss
 
 
@@ -221,8 +240,12 @@ def ssim_errors() -> Dict[str, float]:
     for x, y in pairs:
         truth = FivePassSSIM()(x.double(), y.double())
         for name, cls in SSIMS.items():
-            err = (cls()(x, y).double() - truth).abs().max().item()
-            errors[name] = max(errors[name], err)
+            if cls is None:  # the kernel: SSIM's channel mean
+                ssim = build('plain', name).error(x, y[:, 0])['ssim']
+                err = ssim.double() - truth.mean(2, keepdim=True)
+            else:
+                err = cls()(x, y).double() - truth
+            errors[name] = max(errors[name], err.abs().max().item())
     return errors
 
 

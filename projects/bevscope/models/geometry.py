@@ -255,17 +255,22 @@ def warp_sources(src: Tensor,
     _, _, h, w = depth_tgt.shape
     points = backproject(at_least_fp32(depth_tgt), inverse(K_tgt))
     with no_autocast(points):
-        # rows of K_src T for all sources at once: (B, S * 3, 4) @ (B, 4, M)
+        # rows of G K_src T for all sources at once, (B, S * 3, 4) @ (B, 4,
+        # M), where G maps pixels to grid_sample's coordinates
+        # (pixels_to_grid, folded into the projection: u -> (2 u + 1) / W
+        # - 1 is affine), so that x / z and y / z are the grid itself
         proj = (K_src.to(points.dtype) @ T_src_from_tgt.to(points.dtype))
-        cam = (proj[:, :, :3].reshape(b, s * 3, 4) @ points).view(
-            b, s, 3, h * w)
+        to_grid = points.new_tensor([[2 / w, 0, 1 / w - 1],
+                                     [0, 2 / h, 1 / h - 1], [0, 0, 1]])
+        cam = (to_grid @ proj[:, :, :3]).reshape(b, s * 3, 4) @ points
         # split, not indexed: the backward concatenates the two parts'
         # gradients instead of zero-filling a full-size one for each
-        xy, z = cam.split([2, 1], dim=2)
-        pix = xy / z.clamp(min=eps)
-        z = z.squeeze(2)
-        grid = pixels_to_grid(pix.transpose(2, 3), h, w)
-    valid = (grid.abs() <= 1).all(dim=-1) & (z > 0)
+        xy, z = cam.view(b, s, 3, h * w).split([2, 1], dim=2)
+        # one reciprocal and products: a division's backward is two more
+        # divisions over every point
+        grid = xy * z.clamp(min=eps).reciprocal()
+        valid = (grid.abs() <= 1).all(dim=2) & (z.squeeze(2) > 0)
+        grid = grid.transpose(2, 3)
     src32 = at_least_fp32(src)
     with no_autocast(src):
         img = F.grid_sample(
