@@ -3,10 +3,12 @@ import math
 
 import pytest
 import torch
+import torch.nn.functional as F
 
 from projects.bevscope.models.geometry import pixel_grid
 from projects.bevscope.models.losses import DepthConsistencyLoss
-from projects.bevscope.models.losses.depth_consistency import ring_pairs
+from projects.bevscope.models.losses.depth_consistency import (_extremum3x3,
+                                                               ring_pairs)
 
 H, W = 24, 40
 # camera x right, y down, z forward -> ego x forward, y left, z up
@@ -205,3 +207,15 @@ def test_bad_pairs_and_shapes_raise():
         DepthConsistencyLoss(cap_ratio=0)
     with pytest.raises(ValueError, match='occlusion'):
         DepthConsistencyLoss(occlusion=-0.1)
+
+
+def test_neighbourhood_extrema_equal_max_pooling():
+    """The depth-edge test's 3x3 max and min are max_pool2d's, bit for bit
+    (borders included, where pooling ignores the padding)."""
+    g = torch.Generator().manual_seed(0)
+    for shape in [(2, 3, 7, 9), (1, 1, 2, 2), (4, 1, 1, 5)]:
+        x = 80 * torch.rand(shape, generator=g)
+        high = _extremum3x3(x, torch.maximum, float('-inf'))
+        low = _extremum3x3(x, torch.minimum, float('inf'))
+        assert torch.equal(high, F.max_pool2d(x, 3, stride=1, padding=1))
+        assert torch.equal(low, -F.max_pool2d(-x, 3, stride=1, padding=1))

@@ -54,6 +54,25 @@ def transfer_depth(depth_i: Tensor, K_i: Tensor, K_j: Tensor,
     return project(backproject(depth_i, inverse(K_i)), K_j, T_j_from_i)
 
 
+def _extremum3x3(x: Tensor, op, pad: float) -> Tensor:
+    """Max (``op=torch.maximum``, ``pad=-inf``) or min of the 3x3
+    neighbourhood of every pixel, rows of three then three rows; what
+    ``max_pool2d(x, 3, stride=1, padding=1)`` gives, several times faster
+    on the CPU.
+
+    Args:
+        x (Tensor): (..., H, W).
+        op (callable): ``torch.maximum`` or ``torch.minimum``.
+        pad (float): The neutral value of ``op`` outside the image.
+
+    Returns:
+        Tensor: (..., H, W).
+    """
+    p = F.pad(x, (1, 1, 1, 1), value=pad)
+    rows = op(op(p[..., :-2, :], p[..., 1:-1, :]), p[..., 2:, :])
+    return op(op(rows[..., :-2], rows[..., 1:-1]), rows[..., 2:])
+
+
 @MODELS.register_module()
 class DepthConsistencyLoss(nn.Module):
     """Depths of overlapping cameras must agree (MCDP), both directions.
@@ -111,22 +130,20 @@ class DepthConsistencyLoss(nn.Module):
         self.cap_ratio = cap_ratio
         self.occlusion = occlusion
 
-    def _depth_edges(self, depth: Tensor, grid: Tensor) -> Tensor:
+    def _depth_edges(self, depth: Tensor) -> Tensor:
         """Where bilinear sampling of ``depth`` would blend two surfaces.
 
         Args:
-            depth (Tensor): (M, 1, H, W) depth of camera j.
-            grid (Tensor): (M, H, W, 2) ``grid_sample`` positions.
+            depth (Tensor): (..., H, W) depth.
 
         Returns:
-            Tensor: (M, 1, H, W) bool, the nearest pixel's 3x3
-            neighbourhood spans a depth ratio above ``1 + occlusion``.
+            Tensor: (..., H, W) float, 1 where the pixel's 3x3
+            neighbourhood (inside the image) spans a depth ratio above
+            ``1 + occlusion``, else 0.
         """
-        high = F.max_pool2d(depth, 3, stride=1, padding=1)
-        low = -F.max_pool2d(-depth, 3, stride=1, padding=1)
-        edges = (high > (1 + self.occlusion) * low).to(depth.dtype)
-        return F.grid_sample(
-            edges, grid, mode='nearest', align_corners=False) > 0
+        high = _extremum3x3(depth, torch.maximum, float('-inf'))
+        low = _extremum3x3(depth, torch.minimum, float('inf'))
+        return (high > (1 + self.occlusion) * low).to(depth.dtype)
 
     def forward(
         self,
@@ -209,7 +226,14 @@ class DepthConsistencyLoss(nn.Module):
                 cap_i = cap[:, src].reshape(b * k, 1, 1, 1)
                 cap_j = cap[:, dst].reshape(b * k, 1, 1, 1)
                 valid &= (depth_i < cap_i) & (z < cap_j) & (sampled < cap_j)
-            valid &= ~self._depth_edges(depth_j.detach(), grid)
+            # each camera's edges once, sampled at the nearest pixel
+            edges = self._depth_edges(depth32.detach())[:, dst]
+            valid &= ~(
+                F.grid_sample(
+                    edges.reshape(b * k, 1, h, w),
+                    grid,
+                    mode='nearest',
+                    align_corners=False) > 0)
             occluded = valid & (z > (1 + self.occlusion) * sampled)
             valid &= ~occluded
             # z + sampled > 0 where valid; elsewhere the value is masked
