@@ -171,3 +171,29 @@ def test_kernel_checks_its_inputs():
     with pytest.raises(RuntimeError, match='H, W >= 2'):
         kernel.forward(x[..., :1].contiguous(), x[..., :1].contiguous(), 0.85,
                        1e-4, 9e-4, False)
+
+
+def test_turned_off_or_unbuildable_falls_back(monkeypatch, tmp_path):
+    """BEVSCOPE_CPU_KERNEL=0, or a kernel that cannot be built, leave the
+    losses on their PyTorch path (with a warning naming the source)."""
+    import projects.bevscope.ops as ops
+    x, y = torch.rand(1, 1, 3, 6, 7), torch.rand(1, 3, 6, 7)
+    monkeypatch.setitem(ops._state, 'tried', False)
+    monkeypatch.setitem(ops._state, 'module', None)
+    monkeypatch.setenv('BEVSCOPE_CPU_KERNEL', '0')
+    assert ops.photometric_cpu() is None
+    assert not PhotometricLoss().uses_kernel(x, y)
+    monkeypatch.setitem(ops._state, 'tried', False)
+    monkeypatch.delenv('BEVSCOPE_CPU_KERNEL')
+    missing = str(tmp_path / 'missing.cpp')
+    monkeypatch.setattr(ops, '_SOURCE', missing)
+    messages = []
+    monkeypatch.setattr(ops, 'print_log',
+                        lambda msg, **kwargs: messages.append(msg))
+    assert ops.photometric_cpu() is None
+    assert len(messages) == 1 and missing in messages[0]
+    loss = PhotometricLoss()
+    assert not loss.uses_kernel(x, y)
+    a = x.clone().requires_grad_()
+    loss.error(a, y)['pe'].sum().backward()
+    assert a.grad is not None

@@ -4,16 +4,20 @@
 channel mean, forward and backward) into one pass over the image; on the
 CPU it replaces some fifty elementwise passes of the PyTorch formulation.
 It is compiled with ``torch.utils.cpp_extension.load`` (ninja and the C++
-compiler that mmcv's CPU ops need too) into torch's extension cache
-(``TORCH_EXTENSIONS_DIR``, by default ``~/.cache/torch_extensions``) the
-first time a loss needs it, about half a minute, and loaded from there after.
-Where it cannot be built the losses keep their PyTorch path, with one
-warning; ``BEVSCOPE_CPU_KERNEL=0`` turns it off.
+compiler that mmcv's CPU ops need too; the environment's own ninja is put
+on ``PATH`` where the environment is not activated) into torch's
+extension cache (``TORCH_EXTENSIONS_DIR``, by default
+``~/.cache/torch_extensions``) the first time a loss needs it, about half
+a minute, and loaded from there after. Where it cannot be built the losses
+keep their PyTorch path, with one warning; ``BEVSCOPE_CPU_KERNEL=0`` turns
+it off.
 """
 import glob
 import logging
 import os
 import os.path as osp
+import shutil
+import sys
 from types import ModuleType
 from typing import Optional
 
@@ -57,6 +61,11 @@ def photometric_cpu() -> Optional[ModuleType]:
     _state['tried'] = True
     if os.environ.get('BEVSCOPE_CPU_KERNEL', '1') == '0':
         return None
+    # ninja installed by pip into this environment (requirements) is on
+    # PATH only where the environment is activated
+    here = osp.dirname(sys.executable)
+    if shutil.which('ninja') is None and osp.exists(osp.join(here, 'ninja')):
+        os.environ['PATH'] = here + os.pathsep + os.environ.get('PATH', '')
     try:
         from torch.utils.cpp_extension import load
         _state['module'] = load(
