@@ -57,7 +57,7 @@ if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
 from projects.bevscope.models import losses  # noqa: E402
-from projects.bevscope.ops import photometric_cpu  # noqa: E402
+from projects.bevscope.ops import cpu_ops  # noqa: E402
 
 
 class OnePassSSIM(losses.SSIM):
@@ -155,7 +155,7 @@ ALL_SSIMS = {
 SSIMS = {
     name: cls
     for name, cls in ALL_SSIMS.items()
-    if name != 'kernel' or photometric_cpu() is not None
+    if name != 'kernel' or cpu_ops() is not None
 }
 
 

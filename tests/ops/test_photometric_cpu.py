@@ -5,10 +5,10 @@ import torch.nn.functional as F
 
 from projects.bevscope.models.losses import (AdaptivePhotometricLoss,
                                              PhotometricLoss)
-from projects.bevscope.ops import photometric_cpu
+from projects.bevscope.ops import cpu_ops
 
 pytestmark = pytest.mark.skipif(
-    photometric_cpu() is None, reason='the CPU kernel could not be built')
+    cpu_ops() is None, reason='the CPU kernel could not be built')
 
 
 def window_pe(x, y, alpha=0.85, c1=0.01**2, c2=0.03**2):
@@ -162,15 +162,18 @@ def test_where_the_kernel_is_not_used():
 
 
 def test_kernel_checks_its_inputs():
-    kernel = photometric_cpu()
+    kernel = cpu_ops()
     x = torch.rand(1, 2, 3, 6, 7)
     with pytest.raises(RuntimeError, match='broadcast over S'):
-        kernel.forward(x, torch.rand(1, 3, 3, 6, 7), 0.85, 1e-4, 9e-4, False)
+        kernel.photometric_forward(x, torch.rand(1, 3, 3, 6, 7), 0.85, 1e-4,
+                                   9e-4, False)
     with pytest.raises(RuntimeError, match='float32'):
-        kernel.forward(x.double(), x.double(), 0.85, 1e-4, 9e-4, False)
+        kernel.photometric_forward(x.double(), x.double(), 0.85, 1e-4, 9e-4,
+                                   False)
     with pytest.raises(RuntimeError, match='H, W >= 2'):
-        kernel.forward(x[..., :1].contiguous(), x[..., :1].contiguous(), 0.85,
-                       1e-4, 9e-4, False)
+        kernel.photometric_forward(x[..., :1].contiguous(),
+                                   x[..., :1].contiguous(), 0.85, 1e-4, 9e-4,
+                                   False)
 
 
 def test_turned_off_or_unbuildable_falls_back(monkeypatch, tmp_path):
@@ -181,16 +184,16 @@ def test_turned_off_or_unbuildable_falls_back(monkeypatch, tmp_path):
     monkeypatch.setitem(ops._state, 'tried', False)
     monkeypatch.setitem(ops._state, 'module', None)
     monkeypatch.setenv('BEVSCOPE_CPU_KERNEL', '0')
-    assert ops.photometric_cpu() is None
+    assert ops.cpu_ops() is None
     assert not PhotometricLoss().uses_kernel(x, y)
     monkeypatch.setitem(ops._state, 'tried', False)
     monkeypatch.delenv('BEVSCOPE_CPU_KERNEL')
     missing = str(tmp_path / 'missing.cpp')
-    monkeypatch.setattr(ops, '_SOURCE', missing)
+    monkeypatch.setattr(ops, '_SOURCES', [missing])
     messages = []
     monkeypatch.setattr(ops, 'print_log',
                         lambda msg, **kwargs: messages.append(msg))
-    assert ops.photometric_cpu() is None
+    assert ops.cpu_ops() is None
     assert len(messages) == 1 and missing in messages[0]
     loss = PhotometricLoss()
     assert not loss.uses_kernel(x, y)

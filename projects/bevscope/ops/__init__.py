@@ -1,16 +1,21 @@
-"""BEVScope's own compiled CPU kernel, built on first use.
+"""BEVScope's own compiled CPU kernels, built on first use.
 
-``photometric_cpu.cpp`` fuses the photometric error (SSIM, L1 and their
-channel mean, forward and backward) into one pass over the image; on the
-CPU it replaces some fifty elementwise passes of the PyTorch formulation.
-It is compiled with ``torch.utils.cpp_extension.load`` (ninja and the C++
-compiler that mmcv's CPU ops need too; the environment's own ninja is put
-on ``PATH`` where the environment is not activated) into torch's
-extension cache (``TORCH_EXTENSIONS_DIR``, by default
-``~/.cache/torch_extensions``) the first time a loss needs it, about half
-a minute, and loaded from there after. Where it cannot be built the losses
-keep their PyTorch path, with one warning; ``BEVSCOPE_CPU_KERNEL=0`` turns
-it off.
+* ``photometric_cpu.cpp`` fuses the photometric error (SSIM, L1 and their
+  channel mean, forward and backward) into one pass over the image; on the
+  CPU it replaces some fifty elementwise passes of the PyTorch
+  formulation.
+* ``deformable_sampling_cpu.cpp``: the multi-scale deformable sampling
+  without gradient (inference, the history BEV), one output row per
+  (query, head) accumulated in place.
+
+One extension (``bindings.cpp`` names the functions) is compiled with
+``torch.utils.cpp_extension.load`` (ninja and the C++ compiler that mmcv's
+CPU ops need too; the environment's own ninja is put on ``PATH`` where the
+environment is not activated) into torch's extension cache
+(``TORCH_EXTENSIONS_DIR``, by default ``~/.cache/torch_extensions``) the
+first time a loss or the BEV encoder needs it, about 40 s, and loaded from
+there after. Where it cannot be built both keep their PyTorch paths, with
+one warning; ``BEVSCOPE_CPU_KERNEL=0`` turns it off.
 """
 import glob
 import logging
@@ -24,7 +29,11 @@ from typing import Optional
 import torch
 from mmengine.logging import print_log
 
-_SOURCE = osp.join(osp.dirname(osp.abspath(__file__)), 'photometric_cpu.cpp')
+_HERE = osp.dirname(osp.abspath(__file__))
+_SOURCES = [
+    osp.join(_HERE, name) for name in ('bindings.cpp', 'photometric_cpu.cpp',
+                                       'deformable_sampling_cpu.cpp')
+]
 _state = dict(tried=False, module=None)
 
 
@@ -46,15 +55,17 @@ def _openmp_flags() -> dict:
         extra_ldflags=ldflags)
 
 
-def photometric_cpu() -> Optional[ModuleType]:
-    """The compiled photometric-error kernel, or None where unavailable.
+def cpu_ops() -> Optional[ModuleType]:
+    """The compiled CPU kernels, or None where unavailable.
 
     Built (or loaded from the cache) on the first call; a failed build is
     reported once and not retried in this process.
 
     Returns:
-        module or None: With ``forward(x, y, alpha, c1, c2, need_grad)`` and
-        ``backward(grad, x, y, factors, alpha)``.
+        module or None: With ``photometric_forward(x, y, alpha, c1, c2,
+        need_grad)``, ``photometric_backward(grad, x, y, factors, alpha)``
+        and ``deformable_sampling_forward(value, shapes, starts, locations,
+        weights, query_batch)``.
     """
     if _state['tried']:
         return _state['module']
@@ -69,18 +80,18 @@ def photometric_cpu() -> Optional[ModuleType]:
     try:
         from torch.utils.cpp_extension import load
         _state['module'] = load(
-            name='bevscope_photometric_cpu',
-            sources=[_SOURCE],
+            name='bevscope_cpu_ops',
+            sources=_SOURCES,
             verbose=False,
             **_openmp_flags())
     except Exception as err:  # no compiler, no ninja, a failed build
         print_log(
-            f'BEVScope: the CPU photometric kernel ({_SOURCE}) could not '
-            f'be built, the PyTorch formulation is used: '
+            f'BEVScope: the CPU kernels ({", ".join(_SOURCES)}) could not '
+            f'be built, the PyTorch formulations are used: '
             f'{type(err).__name__}: {err}',
             logger='current',
             level=logging.WARNING)
     return _state['module']
 
 
-__all__ = ['photometric_cpu']
+__all__ = ['cpu_ops']

@@ -275,10 +275,3 @@ torch::Tensor photometric_backward(torch::Tensor grad, torch::Tensor x,
   });
   return gx;
 }
-
-PYBIND11_MODULE(TORCH_EXTENSION_NAME, m) {
-  m.def("forward", &photometric_forward,
-        "Fused photometric error (SSIM + L1, channel mean), CPU");
-  m.def("backward", &photometric_backward,
-        "Gradient of the fused photometric error with respect to x, CPU");
-}

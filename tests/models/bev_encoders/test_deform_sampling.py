@@ -6,6 +6,7 @@ from mmcv.ops.multi_scale_deform_attn import \
 
 from projects.bevscope.models.bev_encoders import \
     anchored_deformable_attention as ada
+from projects.bevscope.ops import cpu_ops
 
 
 def random_inputs(shapes,
@@ -68,10 +69,17 @@ def test_values_and_gradients_equal_mmcv(shapes, dtype):
                           ref):
         scale = max(b.abs().max().item(), 1.0)
         assert (a - b).abs().max() <= tol * scale, name
-    # the dispatcher runs it off CUDA
-    assert torch.equal(
-        ada.deformable_sampling(value, shapes, start, loc, weights, 64),
-        ours[0])
+    # the dispatcher off CUDA: with gradient this path; without it the
+    # compiled forward (tests/ops), float64 this path again
+    with torch.no_grad():
+        out = ada.deformable_sampling(value, shapes, start, loc, weights, 64)
+    assert ada._uses_cpu_kernel(value, loc, weights) == (
+        dtype == torch.float32 and cpu_ops() is not None)
+    assert torch.allclose(out, ours[0].detach(), atol=tol, rtol=0)
+    tracked = ada.deformable_sampling(value, shapes, start,
+                                      loc.clone().requires_grad_(), weights,
+                                      64)
+    assert torch.equal(tracked.detach(), ours[0].detach())
 
 
 def test_only_locations_and_weights_need_grad():

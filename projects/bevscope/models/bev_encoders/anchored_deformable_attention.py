@@ -9,6 +9,8 @@ from mmcv.ops.multi_scale_deform_attn import MultiScaleDeformableAttnFunction
 from mmdet3d.utils import OptMultiConfig
 from torch import Tensor
 
+from ...ops import cpu_ops
+
 
 def _corners(coord: Tensor, size: int) -> Tuple[Tensor, Tensor, Tensor]:
     """Left corner and bilinear weights along one axis of a padded map.
@@ -123,8 +125,11 @@ def deformable_sampling(value: Tensor,
     """Weighted bilinear sampling of multi-scale values.
 
     Runs mmcv's compiled op on CUDA (float32 or float16; bfloat16 is run in
-    float32, which the kernel requires) and
-    :func:`deformable_sampling_pytorch` elsewhere (in float32 at least).
+    float32, which the kernel requires); on the CPU without gradient the
+    compiled forward of ``projects/bevscope/ops`` (float32; the same values
+    as :func:`deformable_sampling_pytorch` to float rounding, without its
+    index and weight tensors); :func:`deformable_sampling_pytorch`
+    elsewhere (in float32 at least).
 
     Args:
         value (Tensor): (bs, num_value, num_heads, head_dims), levels
@@ -157,12 +162,31 @@ def deformable_sampling(value: Tensor,
         output = MultiScaleDeformableAttnFunction.apply(
             value.to(dtype), spatial_shapes, level_start_index,
             locations.to(dtype), weights.to(dtype), step)
+    elif _uses_cpu_kernel(value, locations, weights):
+        kernel = cpu_ops()
+        output = kernel.deformable_sampling_forward(
+            value.float(), spatial_shapes, level_start_index,
+            locations.float(), weights.float(),
+            query_batch if query_batch is not None else value.new_empty(
+                0, dtype=torch.long))
     else:
         dtype = torch.promote_types(value.dtype, torch.float32)
         output = deformable_sampling_pytorch(
             value.to(dtype), spatial_shapes, locations.to(dtype),
             weights.to(dtype), query_batch)
     return output.to(value.dtype)
+
+
+def _uses_cpu_kernel(value: Tensor, locations: Tensor,
+                     weights: Tensor) -> bool:
+    """Whether :func:`deformable_sampling` runs the compiled CPU kernel:
+    on the CPU, without gradient, at most float32 (float64 keeps the
+    PyTorch path), where the kernel could be built."""
+    tensors = (value, locations, weights)
+    return (not (torch.is_grad_enabled() and any(t.requires_grad
+                                                 for t in tensors))
+            and all(t.device.type == 'cpu' and t.dtype != torch.float64
+                    for t in tensors) and cpu_ops() is not None)
 
 
 class AnchoredDeformableAttention(MultiScaleDeformableAttention):

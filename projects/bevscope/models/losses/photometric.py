@@ -14,7 +14,7 @@ from mmdet3d.registry import MODELS
 from torch import Tensor, nn
 from torch.autograd.function import FunctionCtx, once_differentiable
 
-from ...ops import photometric_cpu
+from ...ops import cpu_ops
 from ..geometry import at_least_fp32, no_autocast
 from .utils import masked_mean
 
@@ -142,11 +142,12 @@ class _FusedErrorFunction(torch.autograd.Function):
     @staticmethod
     def forward(ctx: FunctionCtx, pred: Tensor, target: Tensor, alpha: float,
                 c1: float, c2: float) -> Tuple[Tensor, Tensor]:
-        kernel = photometric_cpu()
+        kernel = cpu_ops()
         need_grad = ctx.needs_input_grad[0]
         pred = pred.contiguous()
         target = target.unsqueeze(1).contiguous()
-        out = kernel.forward(pred, target, alpha, c1, c2, need_grad)
+        out = kernel.photometric_forward(pred, target, alpha, c1, c2,
+                                         need_grad)
         if need_grad:
             ctx.save_for_backward(pred, target, out[2])
             ctx.alpha = alpha
@@ -158,8 +159,8 @@ class _FusedErrorFunction(torch.autograd.Function):
     def backward(ctx: FunctionCtx, grad_pe: Tensor,
                  grad_ssim: Optional[Tensor]) -> Tuple[Optional[Tensor], ...]:
         pred, target, factors = ctx.saved_tensors
-        grad = photometric_cpu().backward(grad_pe, pred, target, factors,
-                                          ctx.alpha)
+        grad = cpu_ops().photometric_backward(grad_pe, pred, target, factors,
+                                              ctx.alpha)
         return grad, None, None, None, None
 
 
@@ -408,8 +409,7 @@ class PhotometricLoss(nn.Module):
                 and target.device.type == 'cpu'
                 and pred.dtype == target.dtype == torch.float32
                 and not target.requires_grad and pred.dim() == 5
-                and min(pred.shape[-2:]) >= 2
-                and photometric_cpu() is not None)
+                and min(pred.shape[-2:]) >= 2 and cpu_ops() is not None)
 
     def error(self,
               pred: Tensor,
