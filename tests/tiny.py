@@ -2,9 +2,14 @@
 
 Importable as ``tiny`` from every test (``tests/`` is on ``sys.path``, as
 the folder of the root ``conftest.py``). Everything here is a function or a
-constant that the caller copies, so no test changes another's settings.
+constant that the caller copies, so no test changes another's settings;
+``window_ssim`` is the explicit-window SSIM that the SSIM tests and the CPU
+kernel's tests compare against.
 """
 import copy
+
+import torch
+import torch.nn.functional as F
 
 #: ResNet-18 layout at 1/8 of the channels.
 RESNET = dict(type='mmdet.ResNet', depth=18, base_channels=8, norm_eval=False)
@@ -98,3 +103,23 @@ def synthetic_overrides() -> dict:
             encoder=dict(base_channels=8),
             encoder_channels=64,
             dec_channels=16))
+
+
+def window_ssim(x, y, c1=0.01**2, c2=0.03**2):
+    """SSIM from the nine shifted copies of each reflection-padded image.
+
+    Centred statistics (means first, then mean squared deviations), as an
+    independent reference; x and y of one shape (M, C, H, W).
+    """
+    h, w = x.shape[-2:]
+    px = F.pad(x, (1, 1, 1, 1), mode='reflect')
+    py = F.pad(y, (1, 1, 1, 1), mode='reflect')
+    wx = torch.stack(
+        [px[..., i:i + h, j:j + w] for i in range(3) for j in range(3)])
+    wy = torch.stack(
+        [py[..., i:i + h, j:j + w] for i in range(3) for j in range(3)])
+    mx, my = wx.mean(0), wy.mean(0)
+    vx, vy = ((wx - mx)**2).mean(0), ((wy - my)**2).mean(0)
+    cov = ((wx - mx) * (wy - my)).mean(0)
+    return ((2 * mx * my + c1) * (2 * cov + c2) / ((mx**2 + my**2 + c1) *
+                                                   (vx + vy + c2)))

@@ -1,32 +1,21 @@
 """The compiled CPU photometric error equals an explicit-window reference."""
 import pytest
 import torch
-import torch.nn.functional as F
 
 from projects.bevscope.models.losses import (AdaptivePhotometricLoss,
                                              PhotometricLoss)
 from projects.bevscope.ops import cpu_ops
+import tiny
 
 pytestmark = pytest.mark.skipif(
     cpu_ops() is None, reason='the CPU kernel could not be built')
 
 
-def window_pe(x, y, alpha=0.85, c1=0.01**2, c2=0.03**2):
-    """pe and SSIM (channel means) from the nine shifted copies of each
-    reflection-padded image, centred statistics; (M, C, H, W) each, float64
-    autograd gives the reference gradient."""
-    h, w = x.shape[-2:]
-    px = F.pad(x, (1, 1, 1, 1), mode='reflect')
-    py = F.pad(y, (1, 1, 1, 1), mode='reflect')
-    wx = torch.stack(
-        [px[..., i:i + h, j:j + w] for i in range(3) for j in range(3)])
-    wy = torch.stack(
-        [py[..., i:i + h, j:j + w] for i in range(3) for j in range(3)])
-    mx, my = wx.mean(0), wy.mean(0)
-    vx, vy = ((wx - mx)**2).mean(0), ((wy - my)**2).mean(0)
-    cov = ((wx - mx) * (wy - my)).mean(0)
-    ssim = ((2 * mx * my + c1) * (2 * cov + c2) / ((mx**2 + my**2 + c1) *
-                                                   (vx + vy + c2)))
+def window_pe(x, y, alpha=0.85):
+    """pe and SSIM (channel means) from the explicit-window reference SSIM
+    (``tiny.window_ssim``), (M, C, H, W) each; float64 autograd gives the
+    reference gradient."""
+    ssim = tiny.window_ssim(x, y)
     pe = alpha * ((1 - ssim) / 2).clamp(0, 1) + (1 - alpha) * (x - y).abs()
     return pe.mean(1, keepdim=True), ssim.mean(1, keepdim=True)
 

@@ -1,29 +1,12 @@
 """The separable, centred SSIM equals an explicit-window reference."""
 import pytest
 import torch
-import torch.nn.functional as F
 
 from projects.bevscope.models.losses import SSIM
+import tiny
 
-
-def window_ssim(x, y, c1=0.01**2, c2=0.03**2):
-    """SSIM from the nine shifted copies of each reflection-padded image.
-
-    Centred statistics (means first, then mean squared deviations), as an
-    independent reference; x and y of one shape (M, C, H, W).
-    """
-    h, w = x.shape[-2:]
-    px = F.pad(x, (1, 1, 1, 1), mode='reflect')
-    py = F.pad(y, (1, 1, 1, 1), mode='reflect')
-    wx = torch.stack(
-        [px[..., i:i + h, j:j + w] for i in range(3) for j in range(3)])
-    wy = torch.stack(
-        [py[..., i:i + h, j:j + w] for i in range(3) for j in range(3)])
-    mx, my = wx.mean(0), wy.mean(0)
-    vx, vy = ((wx - mx)**2).mean(0), ((wy - my)**2).mean(0)
-    cov = ((wx - mx) * (wy - my)).mean(0)
-    return ((2 * mx * my + c1) * (2 * cov + c2) / ((mx**2 + my**2 + c1) *
-                                                   (vx + vy + c2)))
+#: The explicit-window reference (nine shifted copies, centred statistics).
+window_ssim = tiny.window_ssim
 
 
 def sources_and_target(seed, flat=False, dtype=torch.float32):
