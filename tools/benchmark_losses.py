@@ -145,18 +145,15 @@ def make_inputs(args: argparse.Namespace, h: int, w: int) -> Dict[str, object]:
     return dict(target=target, warped=warped, valid=valid, identity=raw)
 
 
-#: The SSIM of each variant; ``kernel``'s is inside the compiled kernel.
-ALL_SSIMS = {
-    'kernel': None,
+#: The SSIM of each variant; ``kernel``'s is inside the compiled kernel
+#: (left out where it cannot be built).
+SSIMS = dict(({
+    'kernel': None
+} if cpu_ops() is not None else {}), **{
     'bevscope': losses.SSIM,
     'one-pass': OnePassSSIM,
     'five-pass': FivePassSSIM
-}
-SSIMS = {
-    name: cls
-    for name, cls in ALL_SSIMS.items()
-    if name != 'kernel' or cpu_ops() is not None
-}
+})
 
 
 def build(loss_name: str, ssim_name: str) -> losses.PhotometricLoss:

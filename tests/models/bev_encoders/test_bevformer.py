@@ -16,6 +16,7 @@ from projects.bevscope.models.bev_encoders.bev_grid import (align_prev_bev,
                                                             project_points)
 from projects.bevscope.models.bev_encoders.spatial_cross_attention import \
     select_camera_queries
+import tiny
 
 ROOT = Path(__file__).resolve().parents[3]
 PC_RANGE = (-10., -8., -2., 10., 8., 2.)
@@ -43,20 +44,15 @@ def make_lidar2img(yaws, focal=20., img_shape=IMG_SHAPE, height=0.):
 
 
 def make_encoder(**kwargs):
-    cfg = dict(
-        embed_dims=16,
+    """tiny.bevformer with a 6x8 BEV, two layers and two levels."""
+    cfg = tiny.bevformer(
         bev_h=6,
-        bev_w=8,
         pc_range=PC_RANGE,
         num_layers=2,
-        num_heads=2,
         num_levels=2,
-        num_points_in_pillar=2,
-        num_points_spatial=4,
-        num_points_temporal=2,
-        feedforward_channels=32,
-        dropout=0.)
+        num_points_spatial=4)
     cfg.update(kwargs)
+    cfg.pop('type')
     encoder = BEVFormerEncoder(**cfg)
     encoder.init_weights()
     return encoder.eval()
