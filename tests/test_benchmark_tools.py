@@ -36,3 +36,25 @@ def test_loss_benchmark_precision_column():
         assert not losses.build('plain', 'bevscope').uses_kernel(x, x[:, 0])
     # raw moments cancel in float32 on the flat images
     assert errors['one-pass'] > 1e-5 and errors['five-pass'] > 1e-5
+
+
+def test_amp_pair_is_timed_interleaved_and_reported():
+    benchmark = load_tool('benchmark')
+    calls = []
+    a, b = benchmark.timed_pair(lambda: calls.append('a'),
+                                lambda: calls.append('b'), 3, 'cpu')
+    # one warm-up each, then rounds a b / b a / a b
+    assert calls == ['a', 'b', 'a', 'b', 'b', 'a', 'a', 'b']
+    assert a >= 0 and b >= 0
+    common = dict(size='96x160', cameras=6, clock='wall', params=1.0,
+                  infer=0.5, amp='bf16: native bf16 (avx512_bf16)')
+    results = [
+        dict(common, name='camera-only', variant='camera-only', train=2.0,
+             train_amp=1.0),
+        dict(common, name='bevformer_synthetic', variant='bev', train=3.0,
+             train_amp=2.0)
+    ]
+    text = benchmark.report(results, 'cpu')
+    assert 'interleaved rounds (bf16: native bf16 (avx512_bf16))' in text
+    assert 'camera-only train x2.00 faster' in text
+    assert 'bevformer_synthetic train x1.50 faster' in text

@@ -1,5 +1,6 @@
 """The command-line tools: help, and one clear line for bad input."""
 import argparse
+import copy
 import importlib.util
 import subprocess
 import sys
@@ -268,10 +269,31 @@ def test_train_without_network_says_which_weights(synthetic_infos, empty_hub,
     assert '\n' not in message
 
 
-def test_amp_selects_the_wrapper_that_skips_empty_steps():
+def test_amp_selects_the_wrapper_for_the_device(monkeypatch, capsys):
     tool = load_tool('train.py')
     args = tool.parse_args([str(PAPER_CONFIG), '--amp'])
     assert isinstance(args, argparse.Namespace)
-    cfg = tool.build_config(args)
-    assert cfg.optim_wrapper.type == 'BEVScopeAmpOptimWrapper'
+    cfg = tool.build_config(args)  # this machine: CUDA, bf16 CPU or neither
     assert cfg.optim_wrapper.optimizer.type == 'Adam'
+    assert cfg.optim_wrapper.type in ('BEVScopeAmpOptimWrapper',
+                                      'CPUBF16OptimWrapper', 'OptimWrapper')
+    base = tool.build_config(tool.parse_args([str(PAPER_CONFIG)]))
+    assert base.optim_wrapper.type == 'OptimWrapper'
+    # CUDA: float16 with the scaler that skips a step without gradients
+    cfg = copy.deepcopy(base)
+    tool.set_amp(cfg, cuda=True)
+    assert cfg.optim_wrapper.type == 'BEVScopeAmpOptimWrapper'
+    assert cfg.optim_wrapper.loss_scale == 'dynamic'
+    # a CPU with native bf16: autocast, no scaler
+    capsys.readouterr()
+    cfg = copy.deepcopy(base)
+    tool.set_amp(cfg, cuda=False, cpu_support=(True, 'native bf16 (x)'))
+    assert cfg.optim_wrapper.type == 'CPUBF16OptimWrapper'
+    assert 'loss_scale' not in cfg.optim_wrapper
+    assert 'bf16 autocast on the CPU' in capsys.readouterr().err
+    # a CPU without: float32 and one line saying why
+    cfg = copy.deepcopy(base)
+    tool.set_amp(cfg, cuda=False, cpu_support=(False, 'no native bf16'))
+    assert cfg.optim_wrapper.type == 'OptimWrapper'
+    err = capsys.readouterr().err
+    assert err == '--amp: no native bf16; training in float32\n'

@@ -3,7 +3,7 @@
     python tools/benchmark.py [--config CFG [--config CFG ...]]
                               [--sizes 96x160 352x640] [--iters 3]
                               [--device cpu|cuda] [--no-train] [--profile [N]]
-                              [--out F.json]
+                              [--amp] [--out F.json]
 
 For each input size, each config (default: the four synthetic encoder
 configs, BEVFormer, BEVFormer-tiny, BEVDet, BEVDet4D, and the joint depth +
@@ -27,6 +27,14 @@ then reports
 * ``peak``: peak memory (MiB) of inference and of training. On CPU the
   growth of the process's peak resident set (``ru_maxrss``) over what it
   held after building model and batch; on CUDA ``max_memory_allocated``.
+
+* ``train_amp`` (``--amp``): the same step under mixed precision (bf16
+  autocast with ``CPUBF16OptimWrapper`` on the CPU, mmengine's float16
+  ``AmpOptimWrapper`` on CUDA), timed in rounds interleaved with the
+  float32 step in the same process (each round runs both, the order
+  alternating), so that a machine's drift hits both alike; the report
+  gives float32 / amp per run. On a CPU without native bf16 the step is
+  emulated (``cpu_bf16_support``); it is measured anyway, and said so.
 
 ``--profile N`` adds, per run, the torch profiler's table of the N operators
 with the most self time in one inference and one training step.
@@ -112,6 +120,11 @@ def parse_args(argv=None) -> argparse.Namespace:
         metavar='N',
         help='also profile one inference and one training step and print '
         'the N operators with the most self time (default 5)')
+    parser.add_argument(
+        '--amp',
+        action='store_true',
+        help='also time the training step under mixed precision (bf16 '
+        'autocast on the CPU), interleaved with the float32 step')
     parser.add_argument('--out', help='also write the results as JSON')
     parser.add_argument(
         '--worker',
@@ -279,6 +292,27 @@ def timed(fn, iters: int, device: str, clock: str = 'wall') -> float:
     return statistics.median(times)
 
 
+def timed_pair(fn_a, fn_b, iters: int, device: str,
+               clock: str = 'wall') -> tuple:
+    """Median times of ``fn_a`` and ``fn_b`` in ``iters`` interleaved
+    rounds after one warm-up of each; the order within a round alternates.
+    """
+    now = time.process_time if clock == 'cpu' else time.perf_counter
+    fn_a()
+    fn_b()
+    times = ([], [])
+    for i in range(iters):
+        for which in ((0, 1) if i % 2 == 0 else (1, 0)):
+            if device == 'cuda':
+                torch.cuda.synchronize()
+            start = now()
+            (fn_a, fn_b)[which]()
+            if device == 'cuda':
+                torch.cuda.synchronize()
+            times[which].append(now() - start)
+    return statistics.median(times[0]), statistics.median(times[1])
+
+
 def top_operators(fn, device: str, rows: int) -> str:
     """Profiler table of one call of ``fn`` (after the timed runs).
 
@@ -323,12 +357,32 @@ def worker(args: argparse.Namespace) -> Dict[str, float]:
     det_head = getattr(model, 'det_head', None)
     num_classes = 0 if det_head is None else sum(det_head.num_classes)
 
+    def step(wrapper):
+        with wrapper.optim_context(model):
+            losses = model.loss(
+                train_in,
+                samples(
+                    cams,
+                    train_ids,
+                    h,
+                    w,
+                    num_classes=num_classes,
+                    device=device))
+        wrapper.update_params(sum(losses.values()))
+
     def train_step():
-        losses = model.loss(
-            train_in,
-            samples(
-                cams, train_ids, h, w, num_classes=num_classes, device=device))
-        optim.update_params(sum(losses.values()))
+        step(optim)
+
+    if args.amp:
+        amp_optim = build_optim_wrapper(
+            model,
+            dict(
+                cfg.optim_wrapper,
+                type='AmpOptimWrapper'
+                if device == 'cuda' else 'CPUBF16OptimWrapper'))
+
+        def train_step_amp():
+            step(amp_optim)
 
     @torch.no_grad()
     def infer():
@@ -370,7 +424,16 @@ def worker(args: argparse.Namespace) -> Dict[str, float]:
     if args.no_train:
         return result
     model.train()
-    result['train'] = timed(train_step, args.iters, device, args.clock)
+    if args.amp:
+        result['train'], result['train_amp'] = timed_pair(
+            train_step, train_step_amp, args.iters, device, args.clock)
+        if device != 'cuda':
+            from projects.bevscope.engine import cpu_bf16_support
+            result['amp'] = 'bf16: ' + cpu_bf16_support()[1]
+        else:
+            result['amp'] = 'float16 (AmpOptimWrapper)'
+    else:
+        result['train'] = timed(train_step, args.iters, device, args.clock)
     if device == 'cuda':
         result['peak_train'] = (torch.cuda.max_memory_allocated() -
                                 base) / 2**20
@@ -379,6 +442,9 @@ def worker(args: argparse.Namespace) -> Dict[str, float]:
     if args.profile:
         result['profile']['train'] = top_operators(train_step, device,
                                                    args.profile)
+        if args.amp:
+            result['profile']['train_amp'] = top_operators(
+                train_step_amp, device, args.profile)
     return result
 
 
@@ -395,6 +461,8 @@ def run_worker(args: argparse.Namespace, config: str, size: str,
         cmd.append('--no-train')
     if args.profile:
         cmd += ['--profile', str(args.profile)]
+    if args.amp:
+        cmd.append('--amp')
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith('{')]
     if proc.returncode or not lines:
@@ -412,12 +480,13 @@ def config_name(path: str) -> str:
 def report(results: List[dict], device: str) -> str:
     """The results as a table and each encoder's cost over camera-only."""
     keys = [
-        k for k in ('params', 'train', 'infer', 'cached', 'peak_train',
-                    'peak_infer') if any(k in r for r in results)
+        k for k in ('params', 'train', 'train_amp', 'infer', 'cached',
+                    'peak_train', 'peak_infer') if any(k in r for r in results)
     ]
     titles = dict(
         params='params M',
         train='train s',
+        train_amp='train amp s',
         infer='infer s',
         cached='cached s',
         peak_train='peak train MiB',
@@ -452,6 +521,13 @@ def report(results: List[dict], device: str) -> str:
             ratios.append(f'cache saves x{r["infer"] / r["cached"]:.2f}')
         rows.append(f'{r["size"]:>9} {r["name"]:>{width}} ' +
                     '  '.join(ratios))
+    amp = [r for r in results if 'train_amp' in r]
+    if amp:
+        rows.append('mixed precision over float32, the same step in '
+                    f'interleaved rounds ({amp[0]["amp"]}):')
+    for r in amp:
+        rows.append(f'{r["size"]:>9} {r["name"]:>{width}} train '
+                    f'x{r["train"] / max(r["train_amp"], 1e-9):.2f} faster')
     joint = [(r, depth_only(r, results)) for r in results
              if r.get('detection')]
     if any(d for _, d in joint):

@@ -30,7 +30,8 @@ def parse_args(argv=None):
     parser.add_argument(
         '--amp',
         action='store_true',
-        help='automatic mixed precision (AmpOptimWrapper)')
+        help='mixed precision: float16 on CUDA, bf16 on a CPU with native '
+        'bf16 (AVX512-BF16/AMX), else float32 with a notice')
     parser.add_argument(
         '--auto-scale-lr',
         action='store_true',
@@ -39,16 +40,47 @@ def parse_args(argv=None):
     return parser.parse_args(argv)
 
 
+def set_amp(cfg, cuda=None, cpu_support=None):
+    """Mixed precision for the device the Runner will train on.
+
+    CUDA: mmengine's AmpOptimWrapper (float16, dynamic loss scale), made to
+    skip a step without gradients (a skipped non-finite loss). CPU: bf16
+    autocast (``CPUBF16OptimWrapper``) where the CPU has native bf16;
+    elsewhere one line says why and training stays float32.
+
+    Args:
+        cfg (Config): The training config, changed in place.
+        cuda (bool, optional): Train on CUDA; defaults to whether it is
+            available.
+        cpu_support (tuple, optional): ``(native, reason)`` of
+            ``cpu_bf16_support()``; detected when None.
+    """
+    import torch
+
+    from projects.bevscope.engine import cpu_bf16_support
+    if cuda is None:
+        cuda = torch.cuda.is_available()
+    wrapper = cfg.optim_wrapper.get('type', 'OptimWrapper')
+    if wrapper not in ('OptimWrapper', 'AmpOptimWrapper'):
+        return  # the config chose its own wrapper
+    if cuda:
+        cfg.optim_wrapper.type = 'BEVScopeAmpOptimWrapper'
+        cfg.optim_wrapper.setdefault('loss_scale', 'dynamic')
+        return
+    native, reason = cpu_support or cpu_bf16_support()
+    if native:
+        cfg.optim_wrapper.type = 'CPUBF16OptimWrapper'
+        cfg.optim_wrapper.pop('loss_scale', None)
+        print(f'--amp: bf16 autocast on the CPU, {reason}', file=sys.stderr)
+    else:
+        print(f'--amp: {reason}; training in float32', file=sys.stderr)
+
+
 def build_config(args):
     error = bevscope_utils.ConfigError
     cfg = bevscope_utils.runner_config(args)
     if args.amp:
-        # mmengine's AmpOptimWrapper, which asserts on a step without
-        # gradients (a skipped non-finite loss), made to skip it
-        amp = 'BEVScopeAmpOptimWrapper'
-        if cfg.optim_wrapper.get('type', 'OptimWrapper') != amp:
-            cfg.optim_wrapper.type = amp
-            cfg.optim_wrapper.setdefault('loss_scale', 'dynamic')
+        set_amp(cfg)
     if args.auto_scale_lr:
         if 'auto_scale_lr' not in cfg:
             raise error(f'{args.config} has no auto_scale_lr entry '

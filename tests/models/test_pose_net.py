@@ -38,7 +38,7 @@ def images(b: int, n: int, seed: int) -> torch.Tensor:
         b, n, 3, 64, 64, generator=torch.Generator().manual_seed(seed))
 
 
-@pytest.mark.parametrize('pose_mode', ['per_camera', 'joint'])
+@pytest.mark.parametrize('pose_mode', ['per_camera', 'joint', 'rig'])
 @pytest.mark.parametrize('b,n', [(1, 6), (2, 3)])
 def test_outputs_are_rigid_motions(pose_mode, b, n):
     net = make_net(pose_mode=pose_mode)
@@ -136,3 +136,42 @@ def test_translation_scale_scales_the_translation_alone():
                           ref['cam_T_cam'][..., :3, :3])
     default = make_net(output_scale=0.01, translation_scale=None)(*args)
     assert torch.equal(default['translation'], ref['translation'])
+
+
+def test_rig_mode_gives_one_ego_motion_from_every_camera():
+    """The cameras agree in the ego frame; their mean is the mean of the
+    per-camera mode's ego motions; every camera's estimate moves every
+    camera's motion; float64 to 1e-12 (exact up to rounding)."""
+    cams = rig(4).double()
+    tgt, src = images(1, 4, 0).double(), images(1, 4, 1).double()
+    per_cam = make_net(pose_mode='per_camera').double()
+    ref = per_cam(tgt, src, 1, cams)['cam_T_cam']
+    net = make_net(pose_mode='rig').double()
+    out = net(tgt, src, 1, cams)
+    motion = out['cam_T_cam']
+    ego = conjugate(motion, cams)
+    assert (ego - ego[:, :1]).abs().max() < 1e-12
+    from projects.bevscope.models.geometry import mat_to_pose_vec
+    rot, trans = mat_to_pose_vec(conjugate(ref, cams))
+    mean = pose_vec_to_mat(rot.mean(1), trans.mean(1))
+    assert torch.allclose(ego[:, 0], mean, rtol=0, atol=1e-12)
+    # the same raw per-camera prediction as per_camera mode
+    assert torch.equal(out['translation'],
+                       per_cam(tgt, src, 1, cams)['translation'])
+    assert (ego[:, 0] - conjugate(ref, cams)[:, 0]).abs().max() > 1e-3
+
+
+def test_rig_average_keeps_agreeing_motions():
+    from projects.bevscope.models.pose_net import rig_average
+    cams = rig(5).double()
+    ego = pose_vec_to_mat(
+        torch.tensor([[0.01, -0.02, 0.05]]).double(),
+        torch.tensor([[0.9, 0.1, -0.05]]).double())
+    cam_motion = conjugate(ego[:, None].expand(1, 5, 4, 4),
+                           torch.linalg.inv(cams))
+    assert torch.allclose(
+        rig_average(cam_motion, cams), cam_motion, rtol=0, atol=1e-12)
+    # one camera's motion changes all of them, through the mean
+    moved = cam_motion.clone().requires_grad_(True)
+    rig_average(moved, cams)[:, 3].sum().backward()
+    assert all(moved.grad[0, i].abs().sum() > 0 for i in range(5))

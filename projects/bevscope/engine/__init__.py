@@ -4,9 +4,11 @@ from .hooks import (BEVDiagnosticsHook, BEVScopeBadImageHook,
                     SurroundDepthVisHook)
 from .log_processor import LossDigitsLogProcessor
 from .loops import SplitsValLoop
-from .optim_wrapper import BEVScopeAmpOptimWrapper
+from .optim_wrapper import (BEVScopeAmpOptimWrapper, CPUBF16OptimWrapper,
+                            cpu_bf16_support)
 
 __all__ = [
     'SurroundDepthVisHook', 'BEVScopeBadImageHook', 'BEVDiagnosticsHook',
-    'BEVScopeAmpOptimWrapper', 'LossDigitsLogProcessor', 'SplitsValLoop'
+    'BEVScopeAmpOptimWrapper', 'CPUBF16OptimWrapper', 'cpu_bf16_support',
+    'LossDigitsLogProcessor', 'SplitsValLoop'
 ]

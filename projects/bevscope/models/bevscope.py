@@ -26,7 +26,8 @@ from torch import Tensor, nn
 from ..datasets import SurroundDepthDataset, is_swap_frame
 from .bev_encoders.base import BaseBEVEncoder, eval_mode
 from .dense_heads import check_det_classes, det_loss_terms, fit_det_head
-from .geometry import depth_to_disp, disp_to_depth, inverse, warp_sources
+from .geometry import (depth_to_disp, disp_to_depth, inverse, no_autocast,
+                       warp_sources)
 from .losses import AdaptivePhotometricLoss, PhotometricLoss
 from .losses.depth_consistency import ring_pairs
 
@@ -936,8 +937,17 @@ class BEVScope(Base3DDetector):
         Returns:
             dict[str, Tensor]: ``loss_photometric``, ``loss_smooth`` and,
             when configured, ``loss_spatial``, ``loss_pose`` and
-            ``loss_depth_cons``.
+            ``loss_depth_cons``; float32 with autocast off, whatever
+            autocast the caller runs under.
         """
+        with no_autocast(disps[0]):
+            return self._depth_losses(inputs, frame_ids,
+                                      [d.float() for d in disps], motions)
+
+    def _depth_losses(self, inputs: dict, frame_ids: Sequence[int],
+                      disps: List[Tensor],
+                      motions: Dict[int, Tensor]) -> Dict[str, Tensor]:
+        """:meth:`depth_losses` of float32 disparities, autocast off."""
         src = self._photo_sources(inputs, frame_ids, motions)
         losses = self._photometric(inputs, disps, src)
         losses['loss_smooth'] = self._smoothness(inputs['imgs_raw'][:, :, 0],
@@ -1020,13 +1030,18 @@ class BEVScope(Base3DDetector):
         if not self.train_depth:  # the detection-only control
             feats = self.extract_feat(inputs['imgs'][:, :, 0])
             bev = self.extract_bev(inputs, feats, frame_ids)
-            return self._guard_finite(self._det_losses(bev, data_samples))
+            with no_autocast(bev):
+                return self._guard_finite(
+                    self._det_losses(bev.float(), data_samples))
         temporal = {'temporal', 'spatio_temporal'} & set(self.sources)
         if temporal and len(frame_ids) < 2:
             raise ValueError(f'BEVScope.loss: sources {self.sources} need an '
                              f'adjacent frame, the batch has frame_ids '
                              f'{frame_ids}')
         pred = self._predict_disp(inputs, frame_ids)
+        # Under autocast (bfloat16 networks) the losses stay float32: the
+        # photometric error measures differences bf16's 8-bit mantissa
+        # would erase (depth_losses; SurroundPoseNet's motions are float32).
         disps = pred['disp']
         imgs, cam2ego = inputs['imgs'], inputs['cam2ego'][:, :, 0]
         motions = {}
@@ -1038,7 +1053,9 @@ class BEVScope(Base3DDetector):
                                            frame_ids[t], cam2ego)['cam_T_cam']
         losses = self.depth_losses(inputs, frame_ids, disps, motions)
         if self.det_head is not None:
-            losses.update(self._det_losses(pred['bev'], data_samples))
+            with no_autocast(disps[0]):
+                losses.update(
+                    self._det_losses(pred['bev'].float(), data_samples))
         return self._guard_finite(losses)
 
     # ------------------------------------------------------------------
@@ -1079,7 +1096,8 @@ class BEVScope(Base3DDetector):
             ``NuScenesMetric`` reads them).
         """
         out = self._forward(inputs, data_samples)
-        depth = self._to_depth(out['disp'][0], inputs['cam2img'][:, :, 0])
+        depth = self._to_depth(out['disp'][0].float(),
+                               inputs['cam2img'][:, :, 0])
         for sample, d in zip(data_samples, depth):
             sample.pred_depth = PixelData(depth=d[:, 0])
         if self.det_head is not None:

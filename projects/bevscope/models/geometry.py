@@ -382,17 +382,19 @@ def pose_vec_to_mat(axisangle: Tensor,
             Defaults to False.
 
     Returns:
-        Tensor: (..., 4, 4) homogeneous transform.
+        Tensor: (..., 4, 4) homogeneous transform, at least float32 (a
+        network's bfloat16 output is promoted; the matrix feeds warps).
     """
-    rot = axis_angle_to_matrix(axisangle)
-    t = translation.unsqueeze(-1)
-    if invert:
-        rot = rot.transpose(-1, -2)
-        t = -rot @ t
-    top = torch.cat([rot, t], dim=-1)
-    bottom = torch.zeros_like(top[..., :1, :])
-    bottom[..., 0, 3] = 1
-    return torch.cat([top, bottom], dim=-2)
+    with no_autocast(axisangle):
+        rot = axis_angle_to_matrix(at_least_fp32(axisangle))
+        t = at_least_fp32(translation).unsqueeze(-1)
+        if invert:
+            rot = rot.transpose(-1, -2)
+            t = -rot @ t
+        top = torch.cat([rot, t], dim=-1)
+        bottom = torch.zeros_like(top[..., :1, :])
+        bottom[..., 0, 3] = 1
+        return torch.cat([top, bottom], dim=-2)
 
 
 def mat_to_pose_vec(T: Tensor) -> PoseVec:

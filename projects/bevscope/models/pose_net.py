@@ -2,13 +2,20 @@
 
 A ResNet encoder reads the 6-channel concatenation of a camera's target and
 source image, a small convolutional decoder regresses axis-angle and
-translation (scaled by 0.01 as in Monodepth2). Two modes:
+translation (scaled by 0.01 as in Monodepth2). Three modes:
 
 * ``per_camera``: one motion per camera, trained with PoseConsistencyLoss.
 * ``joint`` (SurroundDepth): the encoder features are averaged over the
   cameras, the decoder gives one ego motion ``T`` in the ego frame and camera
   ``i`` moves by ``E_i^-1 T E_i`` (``E_i = cam2ego``), so all cameras agree by
   construction.
+* ``rig``: each camera's motion is predicted in its own frame, as in
+  ``per_camera`` (the image flow of a camera maps to its own motion the same
+  way for every camera), taken to the ego frame (``E_i P_i E_i^-1``, paper
+  Eq. 8's ``P_i^ego``), averaged over the cameras (axis-angle and
+  translation) and mapped back to every camera: Eq. 8's agreement as a
+  constraint, with every camera's photometric error reaching every
+  camera's estimate (:func:`rig_average`).
 
 The pair is fed in temporal order: for a source before the target the input
 is (I_s, I_t) and the predicted motion is inverted (Monodepth2), so the
@@ -23,7 +30,37 @@ from mmengine.model import BaseModule
 from mmengine.runner.checkpoint import CheckpointLoader, load_state_dict
 from torch import Tensor, nn
 
-from .geometry import conjugate, inverse, pose_vec_to_mat
+from .geometry import (at_least_fp32, conjugate, inverse, mat_to_pose_vec,
+                       no_autocast, pose_vec_to_mat)
+
+POSE_MODES = ('per_camera', 'joint', 'rig')
+
+
+def rig_average(cam_motion: Tensor, cam2ego: Tensor) -> Tensor:
+    """One rigid rig motion from every camera's: the mean in the ego frame.
+
+    ``P_i^ego = E_i P_i E_i^-1`` per camera, the mean ``T`` of their
+    axis-angle vectors and translations (the motions between adjacent
+    frames are small rotations, where the mean of the vectors is the
+    rotation average to second order), and each camera's
+    ``E_i^-1 T E_i``. Motions that already agree come back unchanged.
+
+    Args:
+        cam_motion (Tensor): (B, N, 4, 4) each camera's motion in its own
+            frame.
+        cam2ego (Tensor): (B, N, 4, 4) camera -> ego ``E``.
+
+    Returns:
+        Tensor: (B, N, 4, 4) the cameras' motions under the mean ego
+        motion, at least float32.
+    """
+    with no_autocast(cam_motion):
+        cam2ego = at_least_fp32(cam2ego)
+        ego = conjugate(at_least_fp32(cam_motion), cam2ego)
+        rot, trans = mat_to_pose_vec(ego)
+        mean = pose_vec_to_mat(
+            rot.mean(1, keepdim=True), trans.mean(1, keepdim=True))
+        return conjugate(mean.expand_as(ego), inverse(cam2ego))
 
 
 @MODELS.register_module()
@@ -37,7 +74,7 @@ class SurroundPoseNet(BaseModule):
             depth=18, in_channels=6, out_indices=(3, ))``.
         encoder_channels (int): Channels of the encoder's last feature.
             Defaults to 512.
-        pose_mode (str): ``'per_camera'`` or ``'joint'``.
+        pose_mode (str): ``'per_camera'``, ``'joint'`` or ``'rig'``.
             Defaults to 'per_camera'.
         dec_channels (int): Decoder width. Defaults to 256.
         output_scale (float): Factor on the raw 6-DoF output (Monodepth2's
@@ -67,9 +104,9 @@ class SurroundPoseNet(BaseModule):
                  pretrained: Optional[str] = None,
                  init_cfg: OptMultiConfig = None) -> None:
         super().__init__(init_cfg=init_cfg)
-        if pose_mode not in ('per_camera', 'joint'):
-            raise ValueError(f"pose_mode must be 'per_camera' or 'joint', "
-                             f'got {pose_mode!r}')
+        if pose_mode not in POSE_MODES:
+            raise ValueError(f'pose_mode must be one of {POSE_MODES}, got '
+                             f'{pose_mode!r}')
         self.pose_mode = pose_mode
         self.output_scale = output_scale
         self.translation_scale = (
@@ -109,7 +146,7 @@ class SurroundPoseNet(BaseModule):
             frame_id (int): Source frame id relative to the target (non-zero;
                 negative = earlier).
             cam2ego (Tensor): Camera -> ego extrinsics ``E``, (B, N, 4, 4);
-                used by ``joint`` mode.
+                used by the ``joint`` and ``rig`` modes.
 
         Returns:
             dict: ``cam_T_cam``: ``T_src_from_tgt`` of each camera in its own
@@ -125,12 +162,20 @@ class SurroundPoseNet(BaseModule):
         if self.pose_mode == 'joint':
             feat = feat.mean(dim=1, keepdim=True)
         out = self.decoder(feat.flatten(0, 1)).mean(dim=(2, 3))
-        out = out.view(b, -1, 6)
+        # Motions in float32 with autocast off (a bf16 network's output is
+        # promoted): they feed the warps.
+        out = at_least_fp32(out.view(b, -1, 6))
         axisangle = self.output_scale * out[..., :3]
         translation = self.translation_scale * out[..., 3:]
-        motion = pose_vec_to_mat(axisangle, translation, invert=frame_id < 0)
-        if self.pose_mode == 'joint':
-            # Ego motion T (ego frame) -> camera i: E_i^-1 T E_i.
-            motion = conjugate(motion.expand(b, n, 4, 4), inverse(cam2ego))
+        with no_autocast(out):
+            motion = pose_vec_to_mat(
+                axisangle, translation, invert=frame_id < 0)
+            if self.pose_mode == 'joint':
+                # Ego motion T (ego frame) -> camera i: E_i^-1 T E_i.
+                motion = conjugate(
+                    motion.expand(b, n, 4, 4),
+                    inverse(at_least_fp32(cam2ego)))
+            elif self.pose_mode == 'rig':
+                motion = rig_average(motion, cam2ego)
         return dict(
             cam_T_cam=motion, axisangle=axisangle, translation=translation)
