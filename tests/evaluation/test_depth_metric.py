@@ -382,3 +382,40 @@ def test_dense_gt_of_the_wrong_size_is_named():
     sample = make_sample(pred, [points(grid_points(), 5.0)], token='tok_e')
     with pytest.raises(KeyError, match='tok_e.*gt_dense_depth'):
         SurroundDepthMetric(gt='dense').process(None, [sample])
+
+
+def test_per_image_file_gives_each_image_its_ratio(tmp_path):
+    """Camera 0 predicts 2x the GT, camera 1 3x (second sample: 0.5x);
+    each row has its image's factor and errors. The prediction is read by
+    bilinear sampling in float32 at the pixel centres: weights of 1 up to
+    float32 rounding, so 1e-6 relative (a few float32 epsilons)."""
+    import csv
+    uv = grid_points()
+    gt_depth = np.linspace(2, 25, len(uv)).astype(np.float32)
+    gt_depth = np.round(gt_depth * 4) / 4
+    samples = []
+    for token, factors in (('a', (2, 3)), ('b', (0.5, 2))):
+        pred = np.ones((2, H, W), dtype=np.float32)
+        for cam, k in enumerate(factors):
+            pred[cam, uv[:, 1], uv[:, 0]] = k * gt_depth
+        samples.append(
+            make_sample(pred, [points(uv, gt_depth)] * 2, token=token))
+    path = tmp_path / 'sub' / 'per_image.csv'
+    evaluate(samples, per_image_file=str(path))
+    rows = list(csv.DictReader(path.open()))
+    assert [(r['token'], r['camera']) for r in rows] == [
+        ('a', 'CAM_FRONT'), ('a', 'CAM_BACK'), ('b', 'CAM_FRONT'),
+        ('b', 'CAM_BACK')
+    ]
+    for row, k in zip(rows, (2, 3, 0.5, 2)):
+        assert row['gt'] == 'lidar'
+        assert int(row['num_used']) == len(uv)
+        assert float(row['median_ratio']) == pytest.approx(1 / k, rel=1e-6)
+        assert float(row['gt_median']) == pytest.approx(
+            float(np.median(gt_depth)), rel=1e-6)
+        assert float(row['pred_median']) == pytest.approx(
+            k * float(np.median(gt_depth)), rel=1e-6)
+        assert float(row['abs_rel_median']) == pytest.approx(0, abs=1e-6)
+        assert float(row['abs_rel_scale_aware']) == pytest.approx(
+            abs(k - 1), rel=1e-6)
+    assert not list(path.parent.glob('*.tmp*'))

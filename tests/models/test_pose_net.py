@@ -175,3 +175,30 @@ def test_rig_average_keeps_agreeing_motions():
     moved = cam_motion.clone().requires_grad_(True)
     rig_average(moved, cams)[:, 3].sum().backward()
     assert all(moved.grad[0, i].abs().sum() > 0 for i in range(5))
+
+
+@pytest.mark.parametrize('scale, reach', [(1.0, True), (0.01, False)])
+def test_metric_translation_is_reachable_in_a_short_budget(scale, reach):
+    """Adam moves every weight by about the learning rate per step, so the
+    raw output grows by a bounded amount per step: at Monodepth2's 0.01 a
+    0.9 m motion (12 Hz sweeps at 11 m/s) needs raw values of 90 and is
+    out of reach in 100 steps at the synthetic recipe's 3e-4; in metres
+    (``translation_scale=1``) it is reached. The synthetic recipe's pose
+    net measured |t| / true = 0.06 after 210 steps at 0.01 (docs/model.md).
+    """
+    net = make_net(output_scale=0.01, translation_scale=scale).train()
+    optim = torch.optim.Adam(net.parameters(), lr=3e-4)
+    cams = rig(2)
+    tgt, src = images(1, 2, 0), images(1, 2, 1)
+    goal = torch.tensor([0.0, 0.0, 0.9])
+    for _ in range(100):
+        t = net(tgt, src, 1, cams)['translation']
+        loss = (t - goal).abs().sum()
+        optim.zero_grad()
+        loss.backward()
+        optim.step()
+    norm = float(net(tgt, src, 1, cams)['translation'][..., 2].mean())
+    if reach:
+        assert abs(norm - 0.9) < 0.2, norm
+    else:
+        assert norm < 0.1, norm

@@ -36,6 +36,11 @@ model = dict(
             norm_eval=False),
         encoder_channels=512,
         pose_mode='per_camera',
+        # metres: the spatial views make depth metric, so the translation
+        # must be too (0.5-1 m between sweeps); Monodepth2's 0.01 needs raw
+        # outputs of 50-100, which Adam reaches in ~10^4 steps, and the
+        # depth co-adapts to the too-small motions meanwhile (docs/model.md)
+        translation_scale=1.0,
         pretrained='torchvision://resnet18'),
     photometric_loss=dict(
         type='AdaptivePhotometricLoss', alpha=0.85, weight='one_minus_ssim'),

@@ -112,6 +112,13 @@ class SurroundDepthMetric(BaseMetric):
             ``default_prefix`` ('depth'). Defaults to None.
         collect_dir (str, optional): Directory for collecting results with
             ``collect_device='cpu'``. Defaults to None.
+        per_image_file (str, optional): Also write one CSV row per scored
+            camera image and GT kind: ``token, camera, gt, dynamic,
+            num_used, gt_median, pred_median, median_ratio`` (the median
+            protocol's factor, ``median(gt) / median(pred)``), and Abs Rel
+            and Sq Rel under both protocols; where the scale-aware tail
+            sits (docs/evaluation.md). Written through a temporary file
+            and a rename. Defaults to None.
     """
     default_prefix: Optional[str] = 'depth'
 
@@ -124,7 +131,8 @@ class SurroundDepthMetric(BaseMetric):
                  gt: Union[str, Sequence[str]] = 'lidar',
                  collect_device: str = 'cpu',
                  prefix: Optional[str] = None,
-                 collect_dir: Optional[str] = None) -> None:
+                 collect_dir: Optional[str] = None,
+                 per_image_file: Optional[str] = None) -> None:
         super().__init__(
             collect_device=collect_device,
             prefix=prefix,
@@ -147,6 +155,7 @@ class SurroundDepthMetric(BaseMetric):
         self.dynamic_speed_thr = dynamic_speed_thr
         self.dynamic_min_objects = dynamic_min_objects
         self.moving_speed_thr = moving_speed_thr
+        self.per_image_file = per_image_file
 
     def process(self, data_batch: Optional[dict],
                 data_samples: Sequence[dict]) -> None:
@@ -181,7 +190,51 @@ class SurroundDepthMetric(BaseMetric):
         metrics = {}
         for kind in self.gt_kinds:
             metrics.update(self._compute_kind(results, kind))
+        if self.per_image_file:
+            self._write_per_image(results)
         return metrics
+
+    def _write_per_image(self, results: List[dict]) -> None:
+        """The per-image rows of ``per_image_file`` (see the class)."""
+        import csv
+        import os
+        columns = [
+            'token', 'camera', 'gt', 'dynamic', 'num_used', 'gt_median',
+            'pred_median', 'median_ratio', 'abs_rel_median', 'sq_rel_median',
+            'abs_rel_scale_aware', 'sq_rel_scale_aware'
+        ]
+        rows = []
+        for sample in results:
+            for cam, image in sample['cams'].items():
+                for kind in self.gt_kinds:
+                    res = image[kind]
+                    full = res['full']
+                    if full['median'] is None:
+                        continue
+                    rows.append([
+                        sample['token'], cam, kind, sample['dynamic'],
+                        res['num_used'], res['gt_median'],
+                        res['pred_median'], res['median_ratio'],
+                        full['median']['abs_rel'], full['median']['sq_rel'],
+                        full['scale_aware']['abs_rel'],
+                        full['scale_aware']['sq_rel']
+                    ])
+        path = os.path.abspath(self.per_image_file)
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        tmp = f'{path}.tmp{os.getpid()}'
+        try:
+            with open(tmp, 'w', newline='') as f:
+                writer = csv.writer(f)
+                writer.writerow(columns)
+                writer.writerows(rows)
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.remove(tmp)
+        print_log(
+            f'SurroundDepthMetric: {len(rows)} per-image rows written to '
+            f'{path}',
+            logger='current')
 
     def _compute_kind(self, results: List[dict],
                       kind: str) -> Dict[str, float]:
@@ -435,6 +488,9 @@ class SurroundDepthMetric(BaseMetric):
                 f'non-finite or non-positive at {int(bad.sum())} of '
                 f'{len(pred)} GT pixels')
         ratios = dict(median=median_ratio(gt, pred), scale_aware=1.0)
+        result['median_ratio'] = float(ratios['median'])
+        result['gt_median'] = float(np.median(gt))
+        result['pred_median'] = float(np.median(pred))
         for protocol, ratio in ratios.items():
             # Clamped after scaling, as SurroundDepth's protocol.
             scaled = np.clip(pred * ratio, self.eval_min_depth,
