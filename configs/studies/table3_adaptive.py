@@ -1,6 +1,6 @@
 # Paper Table 3 on the synthetic world: the plain photometric loss against
-# the adaptive one in both readings (Eq. 7's 1 - SSIM, the prose's SSIM),
-# on all samples and on the dynamic subset.
+# the adaptive one in both readings (Eq. 7's 1 - SSIM, the prose's SSIM,
+# the default), on all samples and on the dynamic subset.
 #   python tools/study.py configs/studies/table3_adaptive.py
 _base_ = ['./_base_/synthetic.py']
 
@@ -11,10 +11,10 @@ runs = [
         config='configs/bevscope_bevformer_synthetic_no-adaptive.py'),
     dict(
         name='adaptive, 1 - SSIM (Eq. 7)',
-        config='configs/bevscope_bevformer_synthetic.py'),
+        config='configs/bevscope_bevformer_synthetic_adaptive-eq7.py'),
     dict(
         name='adaptive, SSIM',
-        config='configs/bevscope_bevformer_synthetic_adaptive-ssim.py'),
+        config='configs/bevscope_bevformer_synthetic.py'),
 ]
 claims = [
     dict(

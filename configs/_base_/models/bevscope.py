@@ -42,8 +42,11 @@ model = dict(
         # depth co-adapts to the too-small motions meanwhile (docs/model.md)
         translation_scale=1.0,
         pretrained='torchvision://resnet18'),
+    # the adaptive weight S, the paper's stated aim (attend less to pixels
+    # that change between frames); Eq. 7 read literally is 1 - S
+    # ('one_minus_ssim'); S won the 3-seed study (docs/losses.md)
     photometric_loss=dict(
-        type='AdaptivePhotometricLoss', alpha=0.85, weight='one_minus_ssim'),
+        type='AdaptivePhotometricLoss', alpha=0.85, weight='ssim'),
     smooth_loss=dict(type='SmoothnessLoss', loss_weight=1e-3),
     pose_loss=dict(type='PoseConsistencyLoss', loss_weight=1e-4),
     depth_cons_loss=dict(type='DepthConsistencyLoss', loss_weight=1e-4),

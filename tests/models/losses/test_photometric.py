@@ -289,7 +289,7 @@ def test_adaptive_weight_without_automask_and_invalid_warps():
     warped = torch.stack([target, adjacent[:, 0]], 1)
     valid = torch.ones(1, 2, 1, 16, 16, dtype=torch.bool)
     valid[..., :8, :] = False  # no valid warp on the top half
-    loss = AdaptivePhotometricLoss(automask=False)
+    loss = AdaptivePhotometricLoss(automask=False, weight='one_minus_ssim')
     _, maps = loss(target, warped, valid, identity=adjacent, return_map=True)
     sim = torch.stack([
         reference_ssim(adjacent[:, k], target).mean(1)[0] for k in range(2)
@@ -305,14 +305,16 @@ def test_adaptive_weight_without_automask_and_invalid_warps():
 
 
 def test_adaptive_zero_on_static_identical_regions():
+    """Eq. 7's 1 - S: nothing where the adjacent frame equals the target."""
     torch.manual_seed(0)
     target = smooth_image(1, 32, 32, seed=0)
     left = torch.zeros(1, 1, 32, 32, dtype=torch.bool)
     left[..., :16] = True
     raw = torch.where(left, target, smooth_image(1, 32, 32, seed=1))
     warped = (target + 0.1 * torch.randn(1, 3, 32, 32)).unsqueeze(1)
-    _, ada = AdaptivePhotometricLoss(automask=False)(
-        target, warped, identity=raw.unsqueeze(1), return_map=True)
+    _, ada = AdaptivePhotometricLoss(
+        automask=False, weight='one_minus_ssim')(
+            target, warped, identity=raw.unsqueeze(1), return_map=True)
     _, plain = PhotometricLoss(automask=False)(target, warped, return_map=True)
     assert (ada['loss'][..., :15] == 0).all()
     assert (plain['loss'][..., :15] > 0).all()
@@ -376,7 +378,7 @@ def test_adaptive_weight_frame_choice_equals_argmin_with_ties(automask):
     adj = dict(
         pe=torch.randint(0, 3, (b, s_t, 1, h, w), generator=g).double(),
         ssim=torch.rand(b, s_t, 1, h, w, generator=g).double() * 1.2 - 0.1)
-    loss = AdaptivePhotometricLoss(automask=automask)
+    loss = AdaptivePhotometricLoss(automask=automask, weight='one_minus_ssim')
     got = loss.pixel_weight(pe, valid, adj, frames)
 
     masked = pe.masked_fill(~valid, float('inf'))
@@ -461,3 +463,23 @@ def test_error_on_the_valid_bands_equals_the_whole_image(automask):
     whole = PhotometricLoss().error(warped, target)['pe']
     torch.testing.assert_close(pe[valid], whole[valid], rtol=1e-12, atol=0)
     assert (pe[~valid.expand_as(pe)] != whole[~valid]).any()
+
+
+def test_default_weight_is_s_full_on_static_regions():
+    """The default ``weight='ssim'`` (the paper's aim): where the adjacent
+    frame equals the target (S = 1) the pixel keeps its plain loss; where
+    the frames differ it weighs less."""
+    assert AdaptivePhotometricLoss().weight == 'ssim'
+    torch.manual_seed(0)
+    target = smooth_image(1, 32, 32, seed=0)
+    left = torch.zeros(1, 1, 32, 32, dtype=torch.bool)
+    left[..., :16] = True
+    raw = torch.where(left, target, smooth_image(1, 32, 32, seed=1))
+    warped = (target + 0.1 * torch.randn(1, 3, 32, 32)).unsqueeze(1)
+    _, ada = AdaptivePhotometricLoss(automask=False)(
+        target, warped, identity=raw.unsqueeze(1), return_map=True)
+    _, plain = PhotometricLoss(automask=False)(target, warped, return_map=True)
+    # SSIM of identical windows is 1 up to float32 rounding of its terms
+    assert torch.allclose(
+        ada['loss'][..., :15], plain['loss'][..., :15], rtol=1e-5)
+    assert (ada['loss'][..., 17:] < plain['loss'][..., 17:]).all()

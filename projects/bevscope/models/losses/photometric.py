@@ -589,7 +589,7 @@ class PhotometricLoss(nn.Module):
 
 @MODELS.register_module()
 class AdaptivePhotometricLoss(PhotometricLoss):
-    """Adaptive photometric loss (paper Eq. 7): ``(1 - S) * L_p``.
+    """Adaptive photometric loss (paper Eq. 7): ``w * L_p``, w = S or 1 - S.
 
     Eq. 7 defines ``S`` as the per-pixel SSIM of the adjacent frames
     ``I_i^t, I_i^s`` of one camera i: the raw target and a raw (unwarped)
@@ -600,28 +600,36 @@ class AdaptivePhotometricLoss(PhotometricLoss):
     candidates, and ``1 - S_s`` multiplies the pixel's loss whichever
     candidate wins it, a neighbour camera's view included. ``S`` is never
     taken between two cameras: the same pixel coordinates of two cameras
-    show unrelated content. Static regions, where the frames agree
-    already, get a small weight; changing ones (moving objects) a large
-    one. The paper's prose argues the opposite (attend less to large
-    changes), hence ``weight='ssim'``.
+    show unrelated content.
+
+    Which weight: read literally, Eq. 7's ``1 - S`` gives static regions,
+    where the frames agree already, a small weight and changing ones
+    (moving objects) a large one; the paper's stated aim is the opposite
+    (Introduction: "lessen the weight according to rapidly moving
+    objects"; Sec. III-C: "pay less attention to areas with significant
+    frame transitions"), which is the weight ``S``. Measured (3 seeds,
+    docs/results/table3_adaptive.md), ``S`` beat no weight beyond the seed
+    spread on the dynamic subset, on moving objects and on all samples,
+    ``1 - S`` on none; so ``weight='ssim'`` is the default and
+    ``'one_minus_ssim'`` is Eq. 7 read literally.
 
     Args:
         alpha (float): Weight of the SSIM term. Defaults to 0.85.
         automask (bool): Use the unwarped adjacent frames as extra
             candidates of the minimum. Defaults to True.
         loss_weight (float): Multiplies the loss. Defaults to 1.0.
-        weight (str): ``'one_minus_ssim'`` (Eq. 7) or ``'ssim'``.
-            Defaults to 'one_minus_ssim'.
+        weight (str): ``'ssim'`` (the paper's aim) or
+            ``'one_minus_ssim'`` (Eq. 7 literally). Defaults to 'ssim'.
         cpu_kernel (bool): As :class:`PhotometricLoss`. Defaults to True.
     """
 
-    WEIGHTS = ('one_minus_ssim', 'ssim')
+    WEIGHTS = ('ssim', 'one_minus_ssim')
 
     def __init__(self,
                  alpha: float = 0.85,
                  automask: bool = True,
                  loss_weight: float = 1.0,
-                 weight: str = 'one_minus_ssim',
+                 weight: str = 'ssim',
                  cpu_kernel: bool = True) -> None:
         super().__init__(alpha, automask, loss_weight, cpu_kernel)
         if weight not in self.WEIGHTS:
