@@ -297,3 +297,44 @@ def test_amp_selects_the_wrapper_for_the_device(monkeypatch, capsys):
     assert cfg.optim_wrapper.type == 'OptimWrapper'
     err = capsys.readouterr().err
     assert err == '--amp: no native bf16; training in float32\n'
+
+
+def test_scale_tail_reads_the_metric_rows(tmp_path, capsys):
+    """Per-camera means and factors, and the worst images first, from
+    rows as ``SurroundDepthMetric(per_image_file=...)`` writes them."""
+    tool = load_tool('scale_tail.py')
+    header = ('token,camera,gt,dynamic,num_used,gt_median,pred_median,'
+              'median_ratio,abs_rel_median,sq_rel_median,'
+              'abs_rel_scale_aware,sq_rel_scale_aware\n')
+    rows = [
+        ('s1', 'CAM_FRONT', 'dense', 20, 19, 1.05, 0.1, 0.12),
+        ('s2', 'CAM_FRONT', 'dense', 10, 11, 0.9, 0.2, 0.16),
+        ('s1', 'CAM_BACK_RIGHT', 'dense', 5, 35, 0.14, 0.5, 5.7),
+        ('s2', 'CAM_BACK_RIGHT', 'dense', 6, 6, 1.0, 0.1, 0.1),
+        ('s1', 'CAM_FRONT', 'lidar', 20, 19, 1.05, 0.3, 0.3),
+    ]
+    path = tmp_path / 'per_image.csv'
+    path.write_text(header + ''.join(
+        f'{t},{c},{g},False,100,{gm},{pm},{r},{a},0,{s},0\n'
+        for t, c, g, gm, pm, r, a, s in rows))
+    dense = tool.load_rows(str(path))
+    assert len(dense) == 4  # dense is read where the file has it
+    table = tool.per_camera(dense)
+    assert table['CAM_FRONT']['abs_rel'] == pytest.approx(0.15)
+    assert table['CAM_FRONT']['scale_aware'] == pytest.approx(0.14)
+    assert table['CAM_BACK_RIGHT']['ratio_min'] == pytest.approx(0.14)
+    assert table['CAM_BACK_RIGHT']['ratio_median'] == pytest.approx(0.57)
+    assert table['CAM_FRONT']['gt_median'] == pytest.approx(15)
+    tool.main([str(path), '--worst', '2'])
+    out = capsys.readouterr().out
+    worst = [ln for ln in out.splitlines() if ln.startswith('| s') and
+             not ln.startswith('| sample')]
+    assert worst[0].startswith('| s1 | CAM_BACK_RIGHT | 5.700 |')
+    assert worst[1].startswith('| s2 | CAM_FRONT | 0.160 |')
+    assert len(tool.load_rows(str(path), 'lidar')) == 1
+    with pytest.raises(SystemExit, match='no rows of gt'):
+        tool.load_rows(str(path), 'radar')
+    bad = tmp_path / 'bad.csv'
+    bad.write_text('token,camera\ns1,CAM_FRONT\n')
+    with pytest.raises(SystemExit, match='lacks the columns'):
+        tool.load_rows(str(bad))
