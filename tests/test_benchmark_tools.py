@@ -58,3 +58,23 @@ def test_amp_pair_is_timed_interleaved_and_reported():
     assert 'interleaved rounds (bf16: native bf16 (avx512_bf16))' in text
     assert 'camera-only train x2.00 faster' in text
     assert 'bevformer_synthetic train x1.50 faster' in text
+
+
+def test_amp_worker_times_both_steps(tmp_path):
+    """One worker with ``--amp`` on the synthetic BEVFormer config shrunk
+    to the tiny sizes: both steps run and are reported, with the CPU's
+    bf16 support named."""
+    import tiny
+    config = tmp_path / 'tiny_bevformer.py'
+    config.write_text(
+        f"_base_ = ['{tiny.CONFIGS / 'bevscope_bevformer_synthetic.py'}']\n"
+        f'model = {tiny.synthetic_overrides()!r}\n')
+    benchmark = load_tool('benchmark')
+    args = benchmark.parse_args([
+        '--config',
+        str(config), '--iters', '1', '--threads', '1', '--amp', '--device',
+        'cpu', '--worker', '64x96', 'bev'
+    ])
+    result = benchmark.worker(args)
+    assert result['train'] > 0 and result['train_amp'] > 0
+    assert result['amp'].startswith('bf16: ')

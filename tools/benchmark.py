@@ -357,7 +357,7 @@ def worker(args: argparse.Namespace) -> Dict[str, float]:
     det_head = getattr(model, 'det_head', None)
     num_classes = 0 if det_head is None else sum(det_head.num_classes)
 
-    def step(wrapper):
+    def train_with(wrapper):
         with wrapper.optim_context(model):
             losses = model.loss(
                 train_in,
@@ -371,7 +371,7 @@ def worker(args: argparse.Namespace) -> Dict[str, float]:
         wrapper.update_params(sum(losses.values()))
 
     def train_step():
-        step(optim)
+        train_with(optim)
 
     if args.amp:
         amp_optim = build_optim_wrapper(
@@ -382,7 +382,7 @@ def worker(args: argparse.Namespace) -> Dict[str, float]:
                 if device == 'cuda' else 'CPUBF16OptimWrapper'))
 
         def train_step_amp():
-            step(amp_optim)
+            train_with(amp_optim)
 
     @torch.no_grad()
     def infer():
