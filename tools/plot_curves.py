@@ -43,23 +43,6 @@ def parse_args() -> argparse.Namespace:
     return args
 
 
-def curve_table(runs: dict) -> str:
-    """Markdown: a row per training iteration, a column per run."""
-    cells = {}
-    for label, curves in runs.items():
-        for i, m, lo, hi in zip(*lc.band(curves)):
-            cells[int(i), label] = (f'{m:.3f} [{lo:.3f}, {hi:.3f}]'
-                                    if len(curves) > 1 else f'{m:.3f}')
-    lines = [
-        '| iteration | ' + ' | '.join(runs) + ' |',
-        '|---|' + '---|' * len(runs)
-    ]
-    for i in sorted({i for i, _ in cells}):
-        lines.append(f'| {i} | ' +
-                     ' | '.join(cells.get((i, r), '-') for r in runs) + ' |')
-    return '\n'.join(lines)
-
-
 def main() -> None:
     """Read every run, print the table, write the PNGs."""
     args = parse_args()
@@ -76,7 +59,7 @@ def main() -> None:
                 for label, seeds in records.items()
             }
             print(f'\n{key} (mean [min, max] over seeds)\n')
-            print(curve_table(runs))
+            print(lc.curve_table(runs))
             path = f'{stem}_{key.replace("/", "_")}.png'
             print(lc.plot_curves(runs, path, key))
     except (FileNotFoundError, KeyError, ValueError) as err:

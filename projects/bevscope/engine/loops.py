@@ -1,4 +1,5 @@
-"""A validation loop that also scores other splits (learning curves).
+"""Loops for learning curves: a validation loop that also scores other
+splits, and an epoch-based training loop that validates every N steps.
 
 Overfitting and a loss that goes wrong look alike in a val curve: both
 make the val error rise. Telling them apart needs the error on the
@@ -10,13 +11,22 @@ under ``<name>/<key>``, so they land in the log and ``scalars.json`` at
 every validation, with ``train_iter`` (the training iterations done) to
 place each validation on a curve: mmengine logs an epoch-based
 validation at its epoch.
-"""
-from typing import Dict, List, Optional, Union
 
+``StepValTrainLoop`` is mmengine's ``EpochBasedTrainLoop`` (epochs for the
+schedules and the checkpoints) that runs the validation loop every
+``val_every`` training steps instead of at epoch ends, with the random
+number generators as they were before it, so that validating does not
+change the training.
+"""
+import random
+from contextlib import contextmanager
+from typing import Dict, Iterator, List, Optional, Sequence, Union
+
+import numpy as np
 import torch
 from mmengine.evaluator import Evaluator
 from mmengine.registry import LOOPS
-from mmengine.runner import ValLoop
+from mmengine.runner import EpochBasedTrainLoop, ValLoop
 from mmengine.runner.amp import autocast
 from torch.utils.data import DataLoader
 
@@ -95,3 +105,56 @@ class SplitsValLoop(ValLoop):
                 outputs = self.runner.model.val_step(data_batch)
             evaluator.process(data_samples=outputs, data_batch=data_batch)
         return evaluator.evaluate(len(loader.dataset))
+
+
+@contextmanager
+def preserved_rng() -> Iterator[None]:
+    """Restore Python's, NumPy's and torch's (CPU and CUDA) generators on
+    exit, whatever the body drew from them."""
+    py_state, np_state = random.getstate(), np.random.get_state()
+    devices = list(range(torch.cuda.device_count()))
+    with torch.random.fork_rng(devices=devices):
+        yield
+    random.setstate(py_state)
+    np.random.set_state(np_state)
+
+
+@LOOPS.register_module()
+class StepValTrainLoop(EpochBasedTrainLoop):
+    """``EpochBasedTrainLoop`` that validates every ``val_every`` steps.
+
+    After each training step whose count (``runner.iter``, the steps done)
+    is a multiple of ``val_every``, the runner's validation loop runs, under
+    :func:`preserved_rng` and with the model put back in training mode, so a
+    run trains the same with or without it. The epoch-end validations of
+    the parent are off; the schedules, checkpoints and resuming stay
+    epoch-based. Use :class:`SplitsValLoop` as the validation loop: it logs
+    ``train_iter``, which places each validation on a curve (several of
+    them share one epoch).
+
+    Args:
+        runner (Runner): The runner.
+        dataloader (DataLoader or dict): The training dataloader.
+        max_epochs (int): Total training epochs.
+        val_every (int): Steps between validations.
+        **kwargs: The rest of ``EpochBasedTrainLoop``'s arguments;
+            ``val_begin`` and ``val_interval`` are not used.
+    """
+
+    def __init__(self, runner, dataloader: Union[DataLoader, Dict],
+                 max_epochs: int, val_every: int, **kwargs) -> None:
+        if not isinstance(val_every, int) or val_every < 1:
+            raise ValueError(f'StepValTrainLoop: val_every must be a '
+                             f'positive integer, got {val_every!r}')
+        kwargs.update(val_begin=max_epochs + 1)  # no epoch-end validation
+        super().__init__(runner, dataloader, max_epochs, **kwargs)
+        self.val_every = val_every
+
+    def run_iter(self, idx: int, data_batch: Sequence[dict]) -> None:
+        """One training step, then the validation if it is due."""
+        super().run_iter(idx, data_batch)
+        if self.runner.val_loop is not None and (self._iter % self.val_every
+                                                 == 0):
+            with preserved_rng():
+                self.runner.val_loop.run()
+            self.runner.model.train()

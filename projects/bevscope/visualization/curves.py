@@ -5,7 +5,10 @@ mmengine's ``LocalVisBackend`` writes every logged scalar to
 training lines carry ``iter``, validation lines carry ``step`` (the epoch,
 for an epoch-based loop) and, with :class:`SplitsValLoop`, ``train_iter``.
 A resumed run writes a new timestamp folder; the folders are read in
-order and a later validation of the same step replaces an earlier one.
+order and a later validation at the same training iteration replaces an
+earlier one (several validations within one epoch, as
+:class:`StepValTrainLoop` makes them, share their ``step``, not their
+``train_iter``).
 """
 import json
 import os
@@ -40,7 +43,7 @@ def read_val_records(work_dir: str,
     if not paths:
         raise FileNotFoundError(f'{work_dir}: no */vis_data/scalars.json '
                                 f'(was it trained with LocalVisBackend?)')
-    by_step: Dict[int, dict] = {}
+    by_iter: Dict[int, dict] = {}
     for path in paths:
         with open(path) as f:
             for number, line in enumerate(f, 1):
@@ -48,19 +51,19 @@ def read_val_records(work_dir: str,
                     row = json.loads(line)
                 except json.JSONDecodeError as err:
                     raise ValueError(f'{path}:{number}: not JSON ({err})')
-                if 'iter' not in row and 'step' in row:  # a validation
-                    by_step[int(row['step'])] = row
-    records = []
-    for step in sorted(by_step):
-        row = dict(by_step[step])
-        if 'train_iter' not in row:
-            if iters_per_epoch is None:
-                raise ValueError(f'{work_dir}: the validation at step {step} '
-                                 f'logged no train_iter (not SplitsValLoop);'
-                                 f' give iters_per_epoch')
-            row['train_iter'] = step * iters_per_epoch
-        records.append(row)
-    return records
+                if 'iter' in row or 'step' not in row:
+                    continue  # a training line
+                if 'train_iter' in row:
+                    at = int(row['train_iter'])
+                elif iters_per_epoch is None:
+                    raise ValueError(
+                        f'{work_dir}: the validation at step {row["step"]} '
+                        f'logged no train_iter (not SplitsValLoop); give '
+                        f'iters_per_epoch')
+                else:
+                    at = int(row['step']) * iters_per_epoch
+                by_iter[at] = dict(row, train_iter=at)
+    return [by_iter[at] for at in sorted(by_iter)]
 
 
 def curve(records: Sequence[dict], key: str) -> Curve:
@@ -105,6 +108,50 @@ def band(curves: Sequence[Curve]) -> Tuple[np.ndarray, ...]:
     return iters, values.mean(0), values.min(0), values.max(0)
 
 
+def curve_table(runs: Dict[str, Sequence[Curve]]) -> str:
+    """Markdown: a row per training iteration, a column per run.
+
+    Args:
+        runs (dict[str, Sequence[Curve]]): Label -> one curve per seed.
+
+    Returns:
+        str: Each cell ``mean [min, max]`` over the seeds (the value alone
+        for one seed), 3 decimals; ``-`` where a run has no validation at
+        that iteration common to its seeds.
+    """
+    cells = {}
+    for label, curves in runs.items():
+        for i, m, lo, hi in zip(*band(curves)):
+            cells[int(i), label] = (f'{m:.3f} [{lo:.3f}, {hi:.3f}]'
+                                    if len(curves) > 1 else f'{m:.3f}')
+    lines = [
+        '| iteration | ' + ' | '.join(runs) + ' |',
+        '|---|' + '---|' * len(runs)
+    ]
+    for i in sorted({i for i, _ in cells}):
+        lines.append(f'| {i} | ' +
+                     ' | '.join(cells.get((i, r), '-') for r in runs) + ' |')
+    return '\n'.join(lines)
+
+
+def _draw(ax, runs: Dict[str, Sequence[Curve]], ylabel: str,
+          title: Optional[str]) -> None:
+    """Each run's mean line and min-max band on one axes."""
+    for label, curves in runs.items():
+        iters, mean, low, high = band(curves)
+        seeds = f' ({len(curves)} seeds)' if len(curves) > 1 else ''
+        line, = ax.plot(iters, mean, marker='.', label=label + seeds)
+        if len(curves) > 1:
+            ax.fill_between(
+                iters, low, high, color=line.get_color(), alpha=0.2, lw=0)
+    ax.set_xlabel('training iterations')
+    ax.set_ylabel(ylabel)
+    if title:
+        ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+
+
 def plot_curves(runs: Dict[str, Sequence[Curve]],
                 path: str,
                 ylabel: str,
@@ -121,23 +168,41 @@ def plot_curves(runs: Dict[str, Sequence[Curve]],
     Returns:
         str: ``path``.
     """
+    return plot_panels({title or '': runs}, path, ylabel, columns=1)
+
+
+def plot_panels(panels: Dict[str, Dict[str, Sequence[Curve]]],
+                path: str,
+                ylabel: str,
+                columns: int = 2) -> str:
+    """One figure of several :func:`plot_curves` panels (e.g. one per
+    metric group and protocol).
+
+    Args:
+        panels (dict[str, dict[str, Sequence[Curve]]]): Panel title ->
+            label -> one curve per seed; panels fill the rows in order.
+        path (str): The PNG to write (atomically, as :func:`plot_curves`).
+        ylabel (str): The metric's name on every y axis.
+        columns (int): Panels per row. Defaults to 2.
+
+    Returns:
+        str: ``path``.
+    """
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
-    for label, curves in runs.items():
-        iters, mean, low, high = band(curves)
-        seeds = f' ({len(curves)} seeds)' if len(curves) > 1 else ''
-        line, = ax.plot(iters, mean, marker='.', label=label + seeds)
-        if len(curves) > 1:
-            ax.fill_between(
-                iters, low, high, color=line.get_color(), alpha=0.2, lw=0)
-    ax.set_xlabel('training iterations')
-    ax.set_ylabel(ylabel)
-    if title:
-        ax.set_title(title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    columns = max(1, min(columns, len(panels)))
+    rows = -(-len(panels) // columns)
+    fig, axes = plt.subplots(
+        rows,
+        columns,
+        figsize=(6.4 * columns, 4.0 * rows),
+        dpi=120,
+        squeeze=False)
+    for ax, (title, runs) in zip(axes.flat, panels.items()):
+        _draw(ax, runs, ylabel, title)
+    for ax in axes.flat[len(panels):]:
+        ax.set_visible(False)
     fig.tight_layout()
     tmp = f'{path}.tmp.png'
     fig.savefig(tmp)
