@@ -10,7 +10,8 @@ from .datasets.transforms import (LoadSparseDepth, LoadSurroundDenseDepth,
                                   SurroundColorJitter, SurroundResizeCrop)
 from .engine import (BEVDiagnosticsHook, BEVScopeAmpOptimWrapper,
                      BEVScopeBadImageHook, LossDigitsLogProcessor,
-                     SplitsValLoop, SurroundDepthVisHook)
+                     PairedInitHook, SplitsValLoop, StepValTrainLoop,
+                     SurroundDepthVisHook)
 from .evaluation import SurroundDepthMetric
 from .models import (BEVScope, ScopeHead, SurroundDepthDataPreprocessor,
                      SurroundPoseNet)
@@ -56,10 +57,12 @@ __all__ = [
     'SurroundDepthVisHook',
     'BEVScopeBadImageHook',
     'BEVDiagnosticsHook',
+    'PairedInitHook',
     # optimizer wrappers (OPTIM_WRAPPERS)
     'BEVScopeAmpOptimWrapper',
     # log processors (LOG_PROCESSORS)
     'LossDigitsLogProcessor',
     # loops (LOOPS)
-    'SplitsValLoop'
+    'SplitsValLoop',
+    'StepValTrainLoop'
 ]
