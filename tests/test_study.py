@@ -1,5 +1,8 @@
-"""``tools/study.py``: a tiny study (2 configs x 2 seeds x 2 steps) on the
-test world, its table checked against the per-run JSONs."""
+"""``tools/study.py``: a tiny study (2 configs x 2 seeds x 2 steps, the
+test split evaluated after every step) on the test world, its table, its
+paired verdicts and its learning curves checked against the per-run JSONs;
+paired runs (one seed: the same samples, the same initial weights of the
+shared modules); the Slurm path through submitit's local executor."""
 import contextlib
 import importlib.util
 import io
@@ -9,6 +12,10 @@ import statistics
 from pathlib import Path
 
 import pytest
+import torch
+from mmengine.hooks import Hook
+
+import study_configs
 
 ROOT = Path(__file__).resolve().parents[1]
 spec = importlib.util.spec_from_file_location('study_tool',
@@ -16,51 +23,10 @@ spec = importlib.util.spec_from_file_location('study_tool',
 study_tool = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(study_tool)
 
-# The synthetic config at a tiny size on the fixture's world; the second
-# config is camera-only (no BEV encoder).
-TINY = """
-_base_ = [{base!r}]
-data_root = {data_root!r}
-resize = dict(type='SurroundResizeCrop', size=(64, 96))
-train_pipeline = [
-    resize if t['type'] == resize['type'] else t
-    for t in _base_.train_pipeline if t['type'] != 'SurroundColorJitter'
-]
-test_pipeline = [
-    resize if t['type'] == resize['type'] else t
-    for t in _base_.test_pipeline
-]
-loader = dict(num_workers=0, persistent_workers=False)
-train_dataloader = dict(
-    **loader,
-    dataset=dict(
-        data_root=data_root, ann_file={train!r}, pipeline=train_pipeline))
-test_dataloader = dict(
-    **loader,
-    dataset=dict(
-        data_root=data_root, ann_file={val!r}, pipeline=test_pipeline))
-model = dict(
-    backbone=dict(base_channels=8),
-    img_neck=dict(out_channels=16),
-    bev_encoder=dict(
-        embed_dims=16, bev_h=8, bev_w=8, num_layers=1, num_heads=2,
-        num_points_in_pillar=2, num_points_spatial=2, num_points_temporal=2,
-        feedforward_channels=32, dropout=0.0),
-    depth_head=dict(
-        patch_size=4, grid=(2, 3), num_layers=1, head_dims=8,
-        dec_channels=(4, 8, 8, 16, 16)),
-    pose_net=dict(
-        encoder=dict(base_channels=8), encoder_channels=64,
-        dec_channels=16))
-"""
-CAMERA_ONLY = """
-_base_ = ['./tiny_bev.py']
-model = dict(bev_encoder=None, img_neck=None)
-test_dataloader = dict(dataset=dict(frame_ids=[0]))
-"""
 STUDY = """
 title = 'Tiny study'
 seeds = [0, 1]
+eval_every = 1
 cfg_options = {{'train_cfg.max_epochs': 1}}
 runs = [
     dict(name='bev', config={bev!r}),
@@ -86,6 +52,8 @@ COLUMNS = {
     'a1 ↑': 'a1'
 }
 CELL = re.compile(r'^(-?[\d.]+) ± ([\d.]+) \[(-?[\d.]+), (-?[\d.]+)\]$')
+DIFF = re.compile(r'^([-+][\d.]+) \[([-+][\d.]+), ([-+][\d.]+)\]$')
+BAND = re.compile(r'^([\d.]+) \[([\d.]+), ([\d.]+)\]$')
 
 
 def run_study(*args):
@@ -101,17 +69,9 @@ def run_study(*args):
 def tiny_study(synthetic_infos, tmp_path_factory):
     """The tiny study, run once with 2 jobs: (study file, work dir, run)."""
     tmp = tmp_path_factory.mktemp('study')
-    (tmp / 'tiny_bev.py').write_text(
-        TINY.format(
-            base=str(ROOT / 'configs' / 'bevscope_bevformer_synthetic.py'),
-            data_root=synthetic_infos['data_root'] + '/',
-            train=synthetic_infos['train'],
-            val=synthetic_infos['val']))
-    (tmp / 'tiny_cam.py').write_text(CAMERA_ONLY)
+    bev, cam = study_configs.write_configs(tmp, synthetic_infos)
     study = tmp / 'tiny.py'
-    study.write_text(
-        STUDY.format(
-            bev=str(tmp / 'tiny_bev.py'), cam=str(tmp / 'tiny_cam.py')))
+    study.write_text(STUDY.format(bev=str(bev), cam=str(cam)))
     work_dir = tmp / 'out'
     try:
         printed = run_study(study, '--work-dir', work_dir, '--jobs', 2)
@@ -148,8 +108,8 @@ def tables(markdown):
     out, heading = {}, None
     header = None
     for line in markdown.splitlines():
-        if line.startswith('## '):
-            heading, header = line[3:], None
+        if line.startswith(('## ', '### ')):
+            heading, header = line.split(' ', 1)[1], None
             out[heading] = {}
         elif heading and line.startswith('|') and '---' not in line:
             cells = [c.strip() for c in line.strip('|').split('|')]
@@ -212,6 +172,20 @@ def test_table_matches_the_run_jsons(tiny_study):
     else:
         expected = 'within the spread'
     assert claim['verdict'] == expected
+    # paired: seed by seed (values are in seed order), camera-only - BEV
+    diffs = [c - b for b, c in zip(bev, cam)]
+    match = DIFF.match(claim['paired difference'])
+    assert match, claim
+    mean, low, high = map(float, match.groups())
+    assert mean == pytest.approx(statistics.mean(diffs), abs=6e-4)
+    assert (low, high) == pytest.approx((min(diffs), max(diffs)), abs=6e-4)
+    if all(d > 0 for d in diffs):
+        expected = 'held (paired)'
+    elif all(d < 0 for d in diffs):
+        expected = 'not held (paired)'
+    else:
+        expected = 'mixed (paired)'
+    assert claim['paired verdict'] == expected
 
 
 def test_finished_runs_are_not_run_again(tiny_study):
@@ -406,3 +380,168 @@ claims = [
         assert list(table[run]) == ['seeds', 'mAP ↑', 'NDS ↑']
     assert parsed['Claims']['joint helps']['verdict'] == 'held'
     assert 'car_AP' not in (tmp_path / 'out' / 'det.md').read_text()
+
+
+def test_learning_curves(tiny_study):
+    """With ``eval_every = 1`` every run evaluated the test split after each
+    of its 2 steps; the last validation saw the model the final test saw,
+    so it scores the same; the curves' table and picture follow the
+    JSONs."""
+    study, work_dir, _ = tiny_study
+    curves = {}
+    for run in RUNS:
+        for seed in SEEDS:
+            data = json.loads(
+                (work_dir / 'results' / f'{run}_seed{seed}.json').read_text())
+            assert data['eval_every'] == 1 and data['iters'] == 2
+            assert [p['iter'] for p in data['curve']] == [1, 2]
+            last = data['curve'][-1]['metrics']
+            assert 'depth/scale_aware/dynamic/abs_rel' in last
+            assert not any('CAM_' in key for key in last)
+            # the same weights on the same split: equal up to the order of
+            # float sums (the same code: bitwise in practice)
+            for key, value in last.items():
+                assert value == pytest.approx(data['metrics'][key], rel=1e-6)
+            curves[run, seed] = data['curve']
+    markdown = (work_dir / 'tiny.md').read_text()
+    assert '[tiny_curves.md](tiny_curves.md)' in markdown
+    assert '![Abs Rel against training steps](tiny_curves.png)' in markdown
+    parsed = tables((work_dir / 'tiny_curves.md').read_text())
+    for group, heading in GROUPS.items():
+        for protocol, name in (('median', 'median scaling'), ('scale_aware',
+                                                              'scale-aware')):
+            key = '/'.join(
+                p for p in ('depth', 'scale_aware' if protocol ==
+                            'scale_aware' else '', group, 'abs_rel') if p)
+            table = parsed[f'Abs Rel ↓, {heading}, {name}']
+            assert list(table) == ['1', '2']
+            for step, row in table.items():
+                for run in RUNS:
+                    seeds = [
+                        curves[run, s][int(step) - 1]['metrics'][key]
+                        for s in SEEDS
+                    ]
+                    mean, low, high = map(float,
+                                          BAND.match(row[run]).groups())
+                    assert mean == pytest.approx(
+                        statistics.mean(seeds), abs=6e-4)
+                    assert (low, high) == pytest.approx(
+                        (min(seeds), max(seeds)), abs=6e-4)
+    claim = parsed['BEV helps']
+    assert list(claim) == ['1', '2']
+    # the claim at the last step is the final table's paired difference
+    final = tables(markdown)['Claims']['BEV helps']
+    assert claim['2']['paired difference'] == final['paired difference']
+    assert claim['2']['paired verdict'] == final['paired verdict']
+    # one panel per group (dense GT ones too) and protocol, two to a row
+    # (120 dpi, 6.4 x 4 in each)
+    panels = [h for h in parsed if h.startswith('Abs Rel ↓, ')]
+    assert len(panels) >= 2 * len(GROUPS)
+    import matplotlib.image
+    image = matplotlib.image.imread(str(work_dir / 'tiny_curves.png'))
+    rows = -(-len(panels) // 2)
+    assert image.shape[:2] == (rows * 480, 2 * 768)
+
+
+class StopTraining(Exception):
+    """Raised by :class:`InitialWeights` once it has the weights."""
+
+
+class InitialWeights(Hook):
+    """Keeps the weights training starts from and the training sampler's
+    order of 8 epochs, then stops the run."""
+    priority = 'LOWEST'
+
+    def before_train(self, runner):
+        self.state = {
+            k: v.detach().clone()
+            for k, v in runner.model.state_dict().items()
+        }
+        sampler = runner.train_dataloader.sampler
+        self.order = []
+        for epoch in range(8):
+            sampler.set_epoch(epoch)
+            self.order.append(list(sampler))
+        raise StopTraining
+
+
+def initial_weights(spec, paired=True):
+    """Build the run's Runner as the study does, train until the first step
+    would start; return (state dict, sample order of 8 epochs)."""
+    from mmengine.runner import Runner
+    cfg = study_tool.run_config(spec)
+    if not paired:
+        cfg.custom_hooks = [
+            h for h in cfg.custom_hooks if h['type'] != 'PairedInitHook'
+        ]
+    runner = Runner.from_cfg(cfg)
+    hook = InitialWeights()
+    runner.register_hook(hook)
+    with pytest.raises(StopTraining):
+        runner.train()
+    return hook.state, hook.order
+
+
+SHARED = ('backbone.', 'pose_net.', 'depth_head.upconvs',
+          'depth_head.disp_convs')
+
+
+def test_one_seed_pairs_the_variants(tiny_study, tmp_path):
+    """One seed: the BEVFormer and camera-only runs see the training
+    samples in the same order and start the modules they share (backbone,
+    pose net, depth decoder) from the same weights; without
+    PairedInitHook they would not; another seed draws other weights and
+    another order."""
+    study, _, _ = tiny_study
+    loaded = study_tool.load_study(str(study), str(tmp_path))
+    specs = {(s['run'], s['seed']): s for s in loaded['specs']}
+    bev, bev_order = initial_weights(specs['bev', 0])
+    cam, cam_order = initial_weights(specs['camera-only', 0])
+    assert bev_order == cam_order
+    shared = [
+        k for k in bev if k.startswith(SHARED) and k in cam
+        and k.endswith(('weight', 'bias'))
+    ]
+    assert sum(k.startswith('pose_net.') for k in shared) > 20
+    assert sum(k.startswith('depth_head.upconvs') for k in shared) > 10
+    for key in shared:
+        assert torch.equal(bev[key], cam[key]), key
+    assert 'bev_encoder.bev_queries.weight' in bev
+    assert not any(k.startswith('bev_encoder.') for k in cam)
+
+    bev_plain, _ = initial_weights(specs['bev', 0], paired=False)
+    cam_plain, _ = initial_weights(specs['camera-only', 0], paired=False)
+    differ = [k for k in shared if not torch.equal(bev_plain[k], cam_plain[k])]
+    assert any(k.startswith('pose_net.') for k in differ)
+
+    other, other_order = initial_weights(specs['bev', 1])
+    assert other_order != bev_order
+    drawn = [k for k in shared if bev[k].std() > 0]  # not constant-filled
+    assert drawn and not any(torch.equal(bev[k], other[k]) for k in drawn)
+
+
+def test_submitit_launcher_collects_the_same_json(tiny_study, tmp_path):
+    """``--launcher submitit-local`` (the Slurm path: a submitit job per
+    run, here with submitit's local executor) writes the JSON a local run
+    writes: the same settings, the same metrics (a deterministic run)."""
+    pytest.importorskip('submitit')
+    study, work_dir, _ = tiny_study
+    one = study.parent / 'one.py'
+    one.write_text(study.read_text().replace('seeds = [0, 1]', 'seeds = [0]'))
+    printed = run_study(one, '--work-dir', tmp_path / 'one', '--no-reuse',
+                        '--launcher', 'submitit-local', '--gpus', '0',
+                        '--cpus', '1', '--time', '20', '--mem', '4')
+    assert '2 to run, a submitit-local job each' in printed
+    assert re.search(r'run 1 of 2: bev seed 0 \(local job \d+', printed)
+    assert 'run 2 of 2 done' in printed
+    for run in RUNS:
+        local = json.loads(
+            (work_dir / 'results' / f'{run}_seed0.json').read_text())
+        job = json.loads(
+            (tmp_path / 'one' / 'results' / f'{run}_seed0.json').read_text())
+        assert study_tool._settings(job) == study_tool._settings(local)
+        assert job['metrics'] == local['metrics']
+        assert job['curve'] == local['curve']
+        folder = tmp_path / 'one' / study_tool._slug(run) / 'seed0'
+        assert list((folder / 'submitit').glob('*_result.pkl'))
+        assert 'Epoch(test)' in (folder / 'study.log').read_text()
