@@ -95,13 +95,13 @@ fi
 "${pip[@]}" "$mmcv_wheel"
 
 "${pip[@]}" mmdet mmdet3d nuscenes-devkit opencv-python \
-    opencv-python-headless pytest flake8 isort yapf
+    opencv-python-headless submitit pytest flake8 isort yapf
 # Both OpenCV wheels write cv2/; reinstall the pinned one last so that the
 # files on disk are one consistent build.
 "${pip[@]}" --force-reinstall --no-deps opencv-python-headless
 
 "$env_dir/bin/python" - <<'EOF'
-import cv2, mmcv, mmdet, mmdet3d, mmengine, nuscenes, open3d, torch  # noqa
+import cv2, mmcv, mmdet, mmdet3d, mmengine, nuscenes, open3d, submitit, torch  # noqa
 from mmcv.ops import MultiScaleDeformableAttention  # noqa: F401
 print('[setup_env] torch', torch.__version__, 'mmcv', mmcv.__version__,
       'mmdet', mmdet.__version__, 'mmdet3d', mmdet3d.__version__)
