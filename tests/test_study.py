@@ -280,6 +280,35 @@ def test_claim_verdicts(better, worse, metric, verdict):
     assert study_tool.judge(*summary, metric) == verdict
 
 
+@pytest.mark.parametrize(
+    'diffs, metric, verdict',
+    [
+        ((0.01, 0.002, 0.03), 'abs_rel', 'held (paired)'),
+        ((-0.01, -0.002), 'abs_rel', 'not held (paired)'),
+        ((0.01, -0.002, 0.03), 'abs_rel', 'mixed (paired)'),
+        ((0.01, 0.0), 'abs_rel', 'mixed (paired)'),  # a tie is no win
+        ((-0.02, -0.01), 'a1', 'held (paired)'),  # higher is better
+        ((0.02, 0.01), 'a1', 'not held (paired)'),
+        ((0.05, ), 'abs_rel', 'not measured (fewer than 2 paired seeds)'),
+    ])
+def test_paired_verdicts(diffs, metric, verdict):
+    assert study_tool.judge_paired(list(diffs), metric) == verdict
+
+
+def test_paired_differences_match_seeds():
+    """Only seeds both runs finished are paired, seed with seed; the
+    ranges of the two runs overlap (within the spread) while every seed's
+    difference has the claimed sign (held, paired)."""
+    better = {0: 0.20, 1: 0.30, 2: 0.25, 3: 0.10}
+    worse = {0: 0.22, 1: 0.31, 2: 0.27}
+    diffs = study_tool.paired(better, worse)
+    assert diffs == pytest.approx([0.02, 0.01, 0.02])
+    assert study_tool.format_diffs(diffs) == '+0.017 [+0.010, +0.020]'
+    summary = [study_tool.summarize(list(v.values())) for v in (better, worse)]
+    assert study_tool.judge(*summary, 'abs_rel') == 'within the spread'
+    assert study_tool.judge_paired(diffs, 'abs_rel') == 'held (paired)'
+
+
 def test_bad_study_files_are_one_line(tmp_path):
     config = ROOT / 'configs' / 'bevscope_bevformer_synthetic.py'
     cases = {
@@ -298,6 +327,9 @@ def test_bad_study_files_are_one_line(tmp_path):
          "claims = [dict(claim='c', better='a', worse='b', subset='',\n"
          "               metric='abs_rel')]\n",
          'claims[0].worse names no run'),
+        'eval_every': ("title = 'x'\nseeds = [0]\neval_every = 0\n"
+                       f"runs = [dict(name='a', config={str(config)!r})]\n",
+                       '`eval_every` must be a positive number'),
     }
     for name, (text, message) in cases.items():
         path = tmp_path / f'{name.replace(" ", "_")}.py'
@@ -411,8 +443,9 @@ def test_learning_curves(tiny_study):
         for protocol, name in (('median', 'median scaling'), ('scale_aware',
                                                               'scale-aware')):
             key = '/'.join(
-                p for p in ('depth', 'scale_aware' if protocol ==
-                            'scale_aware' else '', group, 'abs_rel') if p)
+                p for p in ('depth',
+                            'scale_aware' if protocol == 'scale_aware' else '',
+                            group, 'abs_rel') if p)
             table = parsed[f'Abs Rel ↓, {heading}, {name}']
             assert list(table) == ['1', '2']
             for step, row in table.items():
@@ -421,8 +454,7 @@ def test_learning_curves(tiny_study):
                         curves[run, s][int(step) - 1]['metrics'][key]
                         for s in SEEDS
                     ]
-                    mean, low, high = map(float,
-                                          BAND.match(row[run]).groups())
+                    mean, low, high = map(float, BAND.match(row[run]).groups())
                     assert mean == pytest.approx(
                         statistics.mean(seeds), abs=6e-4)
                     assert (low, high) == pytest.approx(
@@ -499,8 +531,8 @@ def test_one_seed_pairs_the_variants(tiny_study, tmp_path):
     cam, cam_order = initial_weights(specs['camera-only', 0])
     assert bev_order == cam_order
     shared = [
-        k for k in bev if k.startswith(SHARED) and k in cam
-        and k.endswith(('weight', 'bias'))
+        k for k in bev
+        if k.startswith(SHARED) and k in cam and k.endswith(('weight', 'bias'))
     ]
     assert sum(k.startswith('pose_net.') for k in shared) > 20
     assert sum(k.startswith('depth_head.upconvs') for k in shared) > 10

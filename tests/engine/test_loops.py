@@ -1,11 +1,16 @@
-"""SplitsValLoop scores the val split and every extra split separately."""
+"""SplitsValLoop scores the val split and every extra split separately;
+StepValTrainLoop validates every N steps without changing the training."""
+import random
 from types import SimpleNamespace
 
+import numpy as np
 import pytest
+import torch
 from mmengine.evaluator import BaseMetric, Evaluator
+from mmengine.runner import EpochBasedTrainLoop
 from torch.utils.data import DataLoader
 
-from projects.bevscope.engine import SplitsValLoop
+from projects.bevscope.engine import SplitsValLoop, StepValTrainLoop
 
 
 class MeanMetric(BaseMetric):
@@ -110,3 +115,67 @@ def test_without_extra_splits_it_is_a_val_loop():
 def test_bad_extra_splits_are_named(name, split, error):
     with pytest.raises(error, match='SplitsValLoop'):
         make_loop(Runner(), {name: split})
+
+
+class TrainModel:
+    """Draws a random number per training step; records mode switches."""
+
+    def __init__(self):
+        self.draws, self.calls = [], []
+
+    def train(self, mode=True):
+        self.calls.append('train')
+
+    def eval(self):
+        self.calls.append('eval')
+
+    def train_step(self, batch, optim_wrapper=None):
+        self.draws.append(torch.rand(1).item())
+        return {}
+
+
+class ValLoopDrawing:
+    """A validation loop that draws from every generator."""
+
+    def __init__(self, runner):
+        self.runner, self.at = runner, []
+
+    def run(self):
+        self.at.append(self.runner.train_loop.iter)
+        self.runner.model.eval()
+        torch.rand(3), np.random.rand(3), random.random()
+
+
+def train_runner(val_every):
+    runner = SimpleNamespace(
+        model=TrainModel(),
+        optim_wrapper=None,
+        visualizer=SimpleNamespace(dataset_meta=None),
+        call_hook=lambda *args, **kwargs: None)
+    loader = DataLoader([0.0, 1.0, 2.0], batch_size=1)
+    if val_every is None:
+        runner.val_loop = None
+        runner.train_loop = EpochBasedTrainLoop(runner, loader, max_epochs=2)
+    else:
+        runner.val_loop = ValLoopDrawing(runner)
+        runner.train_loop = StepValTrainLoop(
+            runner, loader, max_epochs=2, val_every=val_every)
+    torch.manual_seed(0)
+    runner.train_loop.run()
+    return runner
+
+
+def test_step_val_train_loop_validates_every_n_steps_and_trains_alike():
+    """Validations after steps 2, 4, 6 (not at epoch ends: 3 steps an
+    epoch), the model back in training mode after each, and the training
+    draws the same random numbers as a loop that never validates."""
+    plain = train_runner(None)
+    runner = train_runner(2)
+    assert runner.val_loop.at == [2, 4, 6]
+    assert runner.model.draws == plain.model.draws
+    calls = runner.model.calls
+    assert calls.count('eval') == 3
+    assert all(calls[i + 1] == 'train' for i, c in enumerate(calls)
+               if c == 'eval')
+    with pytest.raises(ValueError, match='val_every'):
+        StepValTrainLoop(runner, DataLoader([0.0]), max_epochs=1, val_every=0)
