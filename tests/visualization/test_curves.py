@@ -118,3 +118,22 @@ def test_plot_and_the_tool(tmp_path):
                          capture_output=True,
                          text=True)
     assert bad.returncode != 0 and 'nope' in bad.stderr
+
+
+def test_validations_within_an_epoch_are_kept_apart(tmp_path):
+    """StepValTrainLoop validates several times an epoch: the same ``step``
+    (the epoch), other ``train_iter``; a resumed run's repeat of one
+    replaces it."""
+    run = write_run(
+        tmp_path, {
+            'a': [
+                val(0, 0.6, train_iter=10),
+                val(0, 0.5, train_iter=20),
+                val(1, 0.9, train_iter=50)
+            ],
+            'b': [val(1, 0.45, train_iter=50),
+                  val(1, 0.4, train_iter=60)]
+        })
+    iters, values = curve(read_val_records(run), 'depth/abs_rel')
+    assert iters.tolist() == [10, 20, 50, 60]
+    assert values.tolist() == [0.6, 0.5, 0.45, 0.4]

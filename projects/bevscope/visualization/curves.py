@@ -43,7 +43,7 @@ def read_val_records(work_dir: str,
     if not paths:
         raise FileNotFoundError(f'{work_dir}: no */vis_data/scalars.json '
                                 f'(was it trained with LocalVisBackend?)')
-    by_iter: Dict[int, dict] = {}
+    rows = []
     for path in paths:
         with open(path) as f:
             for number, line in enumerate(f, 1):
@@ -51,18 +51,19 @@ def read_val_records(work_dir: str,
                     row = json.loads(line)
                 except json.JSONDecodeError as err:
                     raise ValueError(f'{path}:{number}: not JSON ({err})')
-                if 'iter' in row or 'step' not in row:
-                    continue  # a training line
-                if 'train_iter' in row:
-                    at = int(row['train_iter'])
-                elif iters_per_epoch is None:
-                    raise ValueError(
-                        f'{work_dir}: the validation at step {row["step"]} '
-                        f'logged no train_iter (not SplitsValLoop); give '
-                        f'iters_per_epoch')
-                else:
-                    at = int(row['step']) * iters_per_epoch
-                by_iter[at] = dict(row, train_iter=at)
+                if 'iter' not in row and 'step' in row:  # a validation
+                    rows.append(row)
+    by_iter: Dict[int, dict] = {}
+    for row in rows:
+        if 'train_iter' in row:
+            at = int(row['train_iter'])
+        elif iters_per_epoch is None:
+            raise ValueError(f'{work_dir}: the validation at step '
+                             f'{row["step"]} logged no train_iter (not '
+                             f'SplitsValLoop); give iters_per_epoch')
+        else:
+            at = int(row['step']) * iters_per_epoch
+        by_iter[at] = dict(row, train_iter=at)
     return [by_iter[at] for at in sorted(by_iter)]
 
 
