@@ -37,6 +37,7 @@ import numpy as np
 from mmengine.utils import track_parallel_progress, track_progress
 from nuscenes.utils.splits import mini_train, mini_val
 
+from ..utils.fileio import replace_dir, staging_dir, stale_temporaries
 from .camera import camera_gains, expose, vignette
 from .render import LIDAR_AZIMUTH_STEPS, render_camera, render_lidar
 from .sensors import (CAMERA_HZ, CAMERA_NAMES, CAMERAS, KEYFRAME_HZ, LIDAR,
@@ -654,17 +655,6 @@ def _check_output(out: str, overwrite: bool) -> None:
             '--overwrite')
 
 
-def _process_alive(pid: int) -> bool:
-    """Whether process ``pid`` exists (on this machine)."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def remove_stale_temporaries(out: str) -> List[str]:
     """Clean up after runs of :func:`generate` that were killed.
 
@@ -683,21 +673,12 @@ def remove_stale_temporaries(out: str) -> List[str]:
     """
     out = osp.abspath(out)
     parent, base = osp.dirname(out), osp.basename(out)
-    if not osp.isdir(parent):
-        return []
-    pattern = re.compile(rf'^\.{re.escape(base)}\.(tmp|old)-(\d+)$')
     found = []
-    for name in sorted(os.listdir(parent)):
-        match = pattern.match(name)
-        path = osp.join(parent, name)
-        if match is None or not osp.isdir(path) or osp.islink(path):
-            continue
-        pid = int(match.group(2))
-        if pid == os.getpid() or _process_alive(pid) or (os.stat(path).st_uid
-                                                         != os.getuid()):
-            continue
+    for path, match in stale_temporaries(
+            parent, rf'\.{re.escape(base)}\.(?P<kind>tmp|old)-(?P<pid>\d+)'):
+        pid = match.group('pid')
         found.append(path)
-        if match.group(1) == 'old' and not osp.exists(out):
+        if match.group('kind') == 'old' and not osp.exists(out):
             os.rename(path, out)
             print(f'restored {out} from {path}, left by process {pid} '
                   '(gone) while it replaced the dataset')
@@ -736,18 +717,10 @@ def generate(out: str,
     _check_output(out, overwrite)
     parent = osp.dirname(out)
     os.makedirs(parent, exist_ok=True)
-    tmp = osp.join(parent, f'.{osp.basename(out)}.tmp-{os.getpid()}')
-    shutil.rmtree(tmp, ignore_errors=True)
-    os.makedirs(tmp)
+    tmp = staging_dir(out)
     try:
         _generate_into(tmp, cfg, workers, progress)
-        if osp.exists(out):
-            old = osp.join(parent, f'.{osp.basename(out)}.old-{os.getpid()}')
-            os.rename(out, old)
-            os.rename(tmp, out)
-            shutil.rmtree(old)
-        else:
-            os.rename(tmp, out)
+        replace_dir(tmp, out)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return out

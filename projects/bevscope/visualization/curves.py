@@ -11,12 +11,13 @@ earlier one (several validations within one epoch, as
 ``train_iter``).
 """
 import json
-import os
 import os.path as osp
 from glob import glob
 from typing import Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
+
+from ..utils.fileio import atomic_path
 
 Curve = Tuple[np.ndarray, np.ndarray]  # (training iterations, values)
 
@@ -205,8 +206,9 @@ def plot_panels(panels: Dict[str, Dict[str, Sequence[Curve]]],
     for ax in axes.flat[len(panels):]:
         ax.set_visible(False)
     fig.tight_layout()
-    tmp = f'{path}.tmp.png'
-    fig.savefig(tmp)
-    plt.close(fig)
-    os.replace(tmp, path)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp)
+    finally:
+        plt.close(fig)
     return path

@@ -1,7 +1,4 @@
 """Surround depth as one point cloud in the ego frame, and PLY files."""
-import os
-import os.path as osp
-import tempfile
 from typing import Dict, Tuple
 
 import numpy as np
@@ -9,6 +6,7 @@ import torch
 from torch import Tensor
 
 from ..models.geometry import backproject, inverse
+from ..utils.fileio import atomic_open
 
 PLY_DTYPE = np.dtype([('x', '<f4'), ('y', '<f4'), ('z', '<f4'), ('red', 'u1'),
                       ('green', 'u1'), ('blue', 'u1')])
@@ -95,20 +93,9 @@ def write_ply(path: str, xyz: np.ndarray, rgb: np.ndarray) -> None:
               'property float x\nproperty float y\nproperty float z\n'
               'property uchar red\nproperty uchar green\n'
               'property uchar blue\nend_header\n')
-    folder = osp.dirname(osp.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=folder, suffix='.ply.tmp')
-    try:
-        with os.fdopen(fd, 'wb') as f:
-            f.write(header.encode('ascii'))
-            f.write(data.tobytes())
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
-        os.replace(tmp, path)
-    except BaseException:
-        if osp.exists(tmp):
-            os.remove(tmp)
-        raise
+    with atomic_open(path) as f:
+        f.write(header.encode('ascii'))
+        f.write(data.tobytes())
 
 
 def read_ply(path: str) -> Tuple[np.ndarray, np.ndarray]:

@@ -46,6 +46,7 @@ from nuscenes.utils.splits import create_splits_scenes
 from pyquaternion import Quaternion
 
 from ...utils import ConversionError
+from ...utils.fileio import atomic_open, atomic_path, remove_stale_temporaries
 
 INFO_FORMAT = 'bevscope-surround'
 INFO_VERSION = 1
@@ -199,18 +200,15 @@ def project_boxes(corners: np.ndarray,
 
 
 def save_npz_atomic(path: str, arrays: Dict[str, np.ndarray]) -> None:
-    """Write a compressed ``.npz`` to a temporary name, then rename it."""
-    tmp = f'{path}.tmp{os.getpid()}'
-    with open(tmp, 'wb') as f:
+    """Write a compressed ``.npz`` through a temporary file and a rename."""
+    with atomic_open(path) as f:
         np.savez_compressed(f, **arrays)
-    os.replace(tmp, path)
 
 
 def dump_atomic(obj: dict, path: str) -> None:
-    """``mmengine.dump`` to a temporary name, then rename it."""
-    tmp = f'{path}.tmp{os.getpid()}'
-    mmengine.dump(obj, tmp, file_format='pkl')
-    os.replace(tmp, path)
+    """``mmengine.dump`` (pickle) through a temporary file and a rename."""
+    with atomic_path(path) as tmp:
+        mmengine.dump(obj, tmp, file_format='pkl')
 
 
 class SampleConverter:
@@ -642,22 +640,12 @@ def _staging_name(info_prefix: str) -> str:
     return f'.{info_prefix}_infos.tmp-{socket.gethostname()}-{os.getpid()}'
 
 
-def _process_alive(pid: int) -> bool:
-    """Whether a process of this host with that id exists."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # someone else's process
-        return True
-    return True
-
-
 def remove_stale_staging(out_dir: str, info_prefix: str) -> List[str]:
     """Remove temporary output folders left by killed runs of this host.
 
     A folder is stale when its name is that of :func:`_staging_name` with
-    this host's name and its process is gone.
+    this host's name and its process is gone
+    (:func:`~projects.bevscope.utils.fileio.stale_temporaries`).
 
     Args:
         out_dir (str): The output folder.
@@ -666,15 +654,9 @@ def remove_stale_staging(out_dir: str, info_prefix: str) -> List[str]:
     Returns:
         list[str]: The removed folders.
     """
-    pattern = re.compile(rf'^\.{re.escape(info_prefix)}_infos\.tmp-'
-                         rf'{re.escape(socket.gethostname())}-(\d+)$')
-    removed = []
-    for name in sorted(os.listdir(out_dir)):
-        match = pattern.match(name)
-        if match and not _process_alive(int(match.group(1))):
-            shutil.rmtree(osp.join(out_dir, name), ignore_errors=True)
-            removed.append(osp.join(out_dir, name))
-    return removed
+    return remove_stale_temporaries(
+        out_dir, rf'\.{re.escape(info_prefix)}_infos\.tmp-'
+        rf'{re.escape(socket.gethostname())}-(?P<pid>\d+)')
 
 
 def _commit(staging: str, out_dir: str, names: Sequence[str]) -> None:
