@@ -5,288 +5,31 @@ over colour channels, then a per-pixel minimum over the source views
 (Monodepth2's minimum reprojection), optionally with the unwarped sources as
 extra candidates (automasking), averaged over the counted pixels and over
 scales. Images are expected in [0, 1].
+
+Eq. 5 (``pe``) is written twice: :meth:`PhotometricLoss.error` here, on
+:class:`~.ssim.SSIM`, and the compiled CPU kernel
+``projects/bevscope/ops/photometric_cpu.cpp`` (dispatched by
+``projects/bevscope/ops/photometric.py``), which gives the same values to
+float rounding; a change to one is a change to both
+(``tests/ops/test_photometric_cpu.py`` compares them).
 """
 from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 import torch
-import torch.nn.functional as F
 from mmdet3d.registry import MODELS
 from torch import Tensor, nn
-from torch.autograd.function import FunctionCtx, once_differentiable
 
-from ...ops import cpu_ops
+from ...ops.photometric import fused_photometric_error, kernel_applies
 from ..geometry import at_least_fp32, no_autocast
+from .ssim import SSIM, Stats
 from .utils import masked_mean
 
 MultiScale = Union[Tensor, Sequence[Tensor]]
 LossOutput = Union[Tensor, Tuple[Tensor, Dict[str, MultiScale]]]
-#: An input's window statistics, :meth:`SSIM.stats`.
-Stats = Dict[str, Tensor]
 
-
-def _pad_reflect(t: Tensor) -> Tensor:
-    """Reflection-pad the last two dims of a (..., H, W) tensor by one."""
-    lead, (h, w) = t.shape[:-2], t.shape[-2:]
-    padded = F.pad(t.reshape(-1, h, w), (1, 1, 1, 1), mode='reflect')
-    return padded.view(*lead, h + 2, w + 2)
-
-
-def _window_sum(t: Tensor, dim: int) -> Tensor:
-    """Sums of the windows of three along ``dim`` (size n -> n - 2)."""
-    n = t.shape[dim] - 2
-    out = t.narrow(dim, 0, n) + t.narrow(dim, 1, n)
-    return out.add_(t.narrow(dim, 2, n))
-
-
-def _window_diffs(t: Tensor, dim: int) -> Tuple[Tensor, Tensor, Tensor]:
-    """``(b - a, c - b, c - a)`` of every window ``(a, b, c)`` along dim."""
-    n = t.shape[dim] - 1
-    step = t.narrow(dim, 1, n) - t.narrow(dim, 0, n)
-    first, second = step.narrow(dim, 0, n - 1), step.narrow(dim, 1, n - 1)
-    return first, second, first + second
-
-
-def _pair_sum(dx: Tuple[Tensor, ...], dy: Tuple[Tensor, ...]) -> Tensor:
-    """Sum over a window's three pairs of the products of differences.
-
-    For windows of three, ``sum_k (x_k - mean x) (y_k - mean y)`` is this
-    sum over 3: the centred co-moment without the cancellation of
-    ``E[xy] - E[x] E[y]``.
-    """
-    out = dx[0] * dy[0]
-    out.addcmul_(dx[1], dy[1])
-    return out.addcmul_(dx[2], dy[2])
-
-
-def _centred(row_pair: Tensor, sum_pair: Tensor) -> Tensor:
-    """81 x a window's co-moment from :func:`_pair_sum` of its rows' own
-    differences (3 x smaller) and of the differences between its rows."""
-    return _window_sum(row_pair, -2).mul_(3).add_(sum_pair)
-
-
-def _box_sum_adjoint(g: Tensor) -> Tensor:
-    """Adjoint of ``t -> 3x3 window sums of reflect_pad(t)``.
-
-    Args:
-        g (Tensor): (..., H, W) gradient of the window sums.
-
-    Returns:
-        Tensor: (..., H, W) gradient of ``t`` (a strided view).
-    """
-    full = _window_sum(_window_sum(F.pad(g, (2, 2, 2, 2)), -2), -1)
-    # Padded row 0 is a copy of row 1 of t (padded index 2), row H + 1 a
-    # copy of row H - 2 (padded index H - 1); columns alike.
-    full[..., 2, :] += full[..., 0, :]
-    full[..., -3, :] += full[..., -1, :]
-    full[..., 2] += full[..., 0]
-    full[..., -3] += full[..., -1]
-    return full[..., 1:-1, 1:-1]
-
-
-class _SSIMFunction(torch.autograd.Function):
-    """SSIM with a hand-written backward through the window statistics."""
-
-    @staticmethod
-    def forward(ctx: FunctionCtx, x: Tensor, y: Tensor, c1: float, c2: float,
-                y_stats: Optional[Stats]) -> Tensor:
-        terms = SSIM.terms(x, y, c1, c2, y_stats)
-        ssim = terms['ssim']
-        grad_x, grad_y = ctx.needs_input_grad[:2]
-        # dS/dmu_x = 18 S (Sy (1/a - 1/b) - Sx (1/c - 1/d)),
-        # dS/dE[xx] = -81 S / d, dS/dE[xy] = 162 S / b in the units of
-        # SSIM.terms; the 1/9 of each window mean moves to the adjoint.
-        # b = 2 Cxy + 81 c2 crosses zero where x and y are anti-correlated,
-        # so S / a and S / b are taken as b / (c d) and a / (c d): never a
-        # division by a or b (1 / b is inf where b == 0, and inf * S = NaN).
-        # c and d are bounded below by 81 c1 and 81 c2.
-        inv_cd = (terms['c'] * terms['d']).reciprocal_()
-        s_a = terms['b'] * inv_cd
-        s_b = terms['a'] * inv_cd
-        lum = s_a.sub_(s_b)
-        con = ssim / terms['c'] - ssim / terms['d']
-        q_mean_x = q_mean_y = None
-        if grad_x:
-            q_mean_x = (terms['sum_y'] * lum).sub_(terms['sum_x'] * con)
-            q_mean_x.mul_(2)
-        if grad_y:
-            q_mean_y = (terms['sum_x'] * lum).sub_(terms['sum_y'] * con)
-            q_mean_y.mul_(2)
-        q_sq = (ssim / terms['d']).mul_(18)
-        q_xy = (terms['a'] * inv_cd).mul_(18)
-        ctx.save_for_backward(x, y, q_mean_x, q_mean_y, q_sq, q_xy)
-        return ssim
-
-    @staticmethod
-    @once_differentiable
-    def backward(ctx: FunctionCtx,
-                 grad: Tensor) -> Tuple[Optional[Tensor], ...]:
-        x, y, q_mean_x, q_mean_y, q_sq, q_xy = ctx.saved_tensors
-        r_sq = _box_sum_adjoint(grad * q_sq)
-        r_xy = _box_sum_adjoint(grad * q_xy)
-        grads = []
-        for own, other, q_mean in ((x, y, q_mean_x), (y, x, q_mean_y)):
-            if q_mean is None:
-                grads.append(None)
-                continue
-            g = _box_sum_adjoint(grad * q_mean).addcmul(own, r_sq, value=-1)
-            g.addcmul_(other, r_xy)
-            grads.append(_sum_to(g, own.shape))
-        return grads[0], grads[1], None, None, None
-
-
-class _FusedErrorFunction(torch.autograd.Function):
-    """``PhotometricLoss.error`` by the compiled CPU kernel
-    (``projects/bevscope/ops/photometric_cpu.cpp``): one pass forward, one
-    backward, the gradient of the warped images only."""
-
-    @staticmethod
-    def forward(ctx: FunctionCtx, pred: Tensor, target: Tensor, alpha: float,
-                c1: float, c2: float) -> Tuple[Tensor, Tensor]:
-        kernel = cpu_ops()
-        need_grad = ctx.needs_input_grad[0]
-        pred = pred.contiguous()
-        target = target.unsqueeze(1).contiguous()
-        out = kernel.photometric_forward(pred, target, alpha, c1, c2,
-                                         need_grad)
-        if need_grad:
-            ctx.save_for_backward(pred, target, out[2])
-            ctx.alpha = alpha
-        ctx.mark_non_differentiable(out[1])
-        return out[0], out[1]
-
-    @staticmethod
-    @once_differentiable
-    def backward(ctx: FunctionCtx, grad_pe: Tensor,
-                 grad_ssim: Optional[Tensor]) -> Tuple[Optional[Tensor], ...]:
-        pred, target, factors = ctx.saved_tensors
-        grad = cpu_ops().photometric_backward(grad_pe, pred, target, factors,
-                                              ctx.alpha)
-        return grad, None, None, None, None
-
-
-def _sum_to(t: Tensor, shape: torch.Size) -> Tensor:
-    """Sum a broadcast gradient back to ``shape``."""
-    lead = t.dim() - len(shape)
-    dims = list(range(lead)) + [
-        lead + i
-        for i, s in enumerate(shape) if s == 1 and t.shape[lead + i] != 1
-    ]
-    return t.sum(dims, keepdim=True).view(shape) if dims else t
-
-
-class SSIM(nn.Module):
-    """Per-pixel structural similarity, 3x3 box window, reflection padding.
-
-    x and y broadcast (e.g. S sources (B, S, C, H, W) against their target
-    (B, 1, C, H, W)); the statistics of each input are computed on its own
-    shape, so a target's once for all its sources. The window statistics
-    are separable (rows of three, then three rows) and centred: the
-    variances and the covariance come from differences inside the window
-    (combined across rows with Chan's formula), not from
-    ``E[x^2] - E[x]^2``, which loses up to ~6e-4 of SSIM to float32
-    cancellation in bright flat regions (here: within 6e-7 of float64).
-    With gradient, the backward is written by hand (adjoints of three window
-    sums per input that needs one; three saved maps).
-
-    Args:
-        c1 (float): Stabiliser of the luminance term. Defaults to 0.01 ** 2.
-        c2 (float): Stabiliser of the contrast-structure term.
-            Defaults to 0.03 ** 2.
-    """
-
-    def __init__(self, c1: float = 0.01**2, c2: float = 0.03**2) -> None:
-        super().__init__()
-        self.c1 = c1
-        self.c2 = c2
-
-    @staticmethod
-    def stats(img: Tensor) -> Dict[str, Tensor]:
-        """The window statistics of one input, for :meth:`terms`.
-
-        A target compared with several sources (scales, losses) can have
-        them computed once and passed as ``y_stats``.
-
-        Args:
-            img (Tensor): (..., H, W) image.
-
-        Returns:
-            dict[str, Tensor]: ``sum`` (window sums), ``var`` (81 x the
-            window variance), ``diffs`` and ``row_diffs`` (the in-row and
-            between-row differences the covariance needs).
-        """
-        padded = _pad_reflect(img)
-        diffs = _window_diffs(padded, -1)
-        row_sum = _window_sum(padded, -1)
-        row_diffs = _window_diffs(row_sum, -2)
-        return dict(
-            sum=_window_sum(row_sum, -2),
-            var=_centred(
-                _pair_sum(diffs, diffs), _pair_sum(row_diffs, row_diffs)),
-            diffs=diffs,
-            row_diffs=row_diffs)
-
-    @staticmethod
-    def terms(x: Tensor,
-              y: Tensor,
-              c1: float,
-              c2: float,
-              y_stats: Optional[Stats] = None) -> Dict[str, Tensor]:
-        """SSIM and its four factors, in units of the window sums.
-
-        With window sums ``Sx = 9 mu_x`` and centred sums ``Vx = 81 var_x``,
-        ``Cxy = 81 cov``: ``a = 2 Sx Sy + 81 c1``, ``b = 2 Cxy + 81 c2``,
-        ``c = Sx^2 + Sy^2 + 81 c1``, ``d = Vx + Vy + 81 c2`` and
-        ``SSIM = a b / (c d)`` (the factors 81 cancel).
-
-        Args:
-            x (Tensor): (..., H, W) image, broadcastable with ``y``.
-            y (Tensor): (..., H, W) image.
-            c1 (float): Luminance stabiliser.
-            c2 (float): Contrast-structure stabiliser.
-            y_stats (dict, optional): :meth:`stats` of ``y``, computed
-                beforehand. Defaults to None (computed here).
-
-        Returns:
-            dict[str, Tensor]: ``ssim``, ``a``, ``b``, ``c``, ``d`` of the
-            broadcast shape, ``sum_x`` and ``sum_y`` of their inputs'.
-        """
-        sx = SSIM.stats(x)
-        sy = SSIM.stats(y) if y_stats is None else y_stats
-        var = sx['var'] + sy['var']
-        cov = _centred(
-            _pair_sum(sx['diffs'], sy['diffs']),
-            _pair_sum(sx['row_diffs'], sy['row_diffs']))
-        sum_x, sum_y = sx['sum'], sy['sum']
-        a = (sum_x * sum_y).mul_(2).add_(81 * c1)
-        b = cov.mul_(2).add_(81 * c2)
-        c = (sum_x * sum_x + sum_y * sum_y).add_(81 * c1)
-        d = var.add_(81 * c2)
-        ssim = (a * b).div_(c * d)
-        return dict(ssim=ssim, a=a, b=b, c=c, d=d, sum_x=sum_x, sum_y=sum_y)
-
-    def forward(self,
-                x: Tensor,
-                y: Tensor,
-                y_stats: Optional[Stats] = None) -> Tensor:
-        """Compute the SSIM map.
-
-        Args:
-            x (Tensor): (..., C, H, W) image, broadcastable with ``y``.
-            y (Tensor): (..., C, H, W) image.
-            y_stats (dict, optional): :meth:`stats` of ``y`` (which then
-                must not require grad). Defaults to None.
-
-        Returns:
-            Tensor: SSIM in [-1, 1] of the broadcast shape of x and y, 1 for
-            identical windows.
-        """
-        if y_stats is not None and y.requires_grad:
-            raise ValueError('SSIM: y_stats are for an input without '
-                             'gradient; y requires grad')
-        if torch.is_grad_enabled() and (x.requires_grad or y.requires_grad):
-            return _SSIMFunction.apply(x, y, self.c1, self.c2, y_stats)
-        with torch.no_grad():
-            return self.terms(x, y, self.c1, self.c2, y_stats)['ssim']
+__all__ = [
+    'SSIM', 'AdaptivePhotometricLoss', 'PhotometricLoss', 'min_reprojection'
+]
 
 
 def min_reprojection(
@@ -405,11 +148,7 @@ class PhotometricLoss(nn.Module):
 
     def uses_kernel(self, pred: Tensor, target: Tensor) -> bool:
         """Whether :meth:`error` of these inputs runs the CPU kernel."""
-        return (self.cpu_kernel and pred.device.type == 'cpu'
-                and target.device.type == 'cpu'
-                and pred.dtype == target.dtype == torch.float32
-                and not target.requires_grad and pred.dim() == 5
-                and min(pred.shape[-2:]) >= 2 and cpu_ops() is not None)
+        return self.cpu_kernel and kernel_applies(pred, target)
 
     def error(self,
               pred: Tensor,
@@ -430,8 +169,8 @@ class PhotometricLoss(nn.Module):
             latter without gradient (it serves the adaptive weight).
         """
         if self.uses_kernel(pred, target):
-            pe, ssim = _FusedErrorFunction.apply(pred, target, self.alpha,
-                                                 self.ssim.c1, self.ssim.c2)
+            pe, ssim = fused_photometric_error(pred, target, self.alpha,
+                                               self.ssim.c1, self.ssim.c2)
             return dict(pe=pe, ssim=ssim)
         target = target.unsqueeze(1)
         ssim = self.ssim(pred, target, target_stats)
@@ -594,7 +333,7 @@ class AdaptivePhotometricLoss(PhotometricLoss):
     Eq. 7 defines ``S`` as the per-pixel SSIM of the adjacent frames
     ``I_i^t, I_i^s`` of one camera i: the raw target and a raw (unwarped)
     adjacent frame of the same camera, channel mean, clamped to [0, 1], no
-    gradient. Read per pixel (DESIGN "Losses"): ``s`` is the adjacent
+    gradient. Read per pixel (docs/design.md "Losses"): ``s`` is the adjacent
     frame whose candidates (its warp, and its unwarped copy with
     automasking) attain the lowest error among the same camera's temporal
     candidates, and ``1 - S_s`` multiplies the pixel's loss whichever
