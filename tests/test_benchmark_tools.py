@@ -1,22 +1,11 @@
 """The benchmark tools' profiler table and SSIM precision check."""
-import importlib.util
-from pathlib import Path
-
 import torch
 
-TOOLS = Path(__file__).resolve().parents[1] / 'tools'
-
-
-def load_tool(name):
-    """Import tools/<name>.py as a module."""
-    spec = importlib.util.spec_from_file_location(name, TOOLS / f'{name}.py')
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+import tiny
 
 
 def test_profile_table_lists_the_top_operators():
-    benchmark = load_tool('benchmark')
+    benchmark = tiny.load_tool('benchmark')
     a = torch.rand(64, 64)
     table = benchmark.top_operators(lambda: (a @ a).exp().sum(), 'cpu', 2)
     rows = [ln for ln in table.splitlines() if ln.strip().startswith('aten::')]
@@ -25,7 +14,7 @@ def test_profile_table_lists_the_top_operators():
 
 
 def test_loss_benchmark_precision_column():
-    losses = load_tool('benchmark_losses')
+    losses = tiny.load_tool('benchmark_losses')
     errors = losses.ssim_errors()
     assert errors['bevscope'] < 1e-6
     if 'kernel' in errors:  # the CPU kernel could be built
@@ -39,20 +28,33 @@ def test_loss_benchmark_precision_column():
 
 
 def test_amp_pair_is_timed_interleaved_and_reported():
-    benchmark = load_tool('benchmark')
+    benchmark = tiny.load_tool('benchmark')
     calls = []
     a, b = benchmark.timed_pair(lambda: calls.append('a'),
                                 lambda: calls.append('b'), 3, 'cpu')
     # one warm-up each, then rounds a b / b a / a b
     assert calls == ['a', 'b', 'a', 'b', 'b', 'a', 'a', 'b']
     assert a >= 0 and b >= 0
-    common = dict(size='96x160', cameras=6, clock='wall', params=1.0,
-                  infer=0.5, amp='bf16: native bf16 (avx512_bf16)')
+    common = dict(
+        size='96x160',
+        cameras=6,
+        clock='wall',
+        params=1.0,
+        infer=0.5,
+        amp='bf16: native bf16 (avx512_bf16)')
     results = [
-        dict(common, name='camera-only', variant='camera-only', train=2.0,
-             train_amp=1.0),
-        dict(common, name='bevformer_synthetic', variant='bev', train=3.0,
-             train_amp=2.0)
+        dict(
+            common,
+            name='camera-only',
+            variant='camera-only',
+            train=2.0,
+            train_amp=1.0),
+        dict(
+            common,
+            name='bevformer_synthetic',
+            variant='bev',
+            train=3.0,
+            train_amp=2.0)
     ]
     text = benchmark.report(results, 'cpu')
     assert 'interleaved rounds (bf16: native bf16 (avx512_bf16))' in text

@@ -1,7 +1,6 @@
 """The command-line tools: help, and one clear line for bad input."""
 import argparse
 import copy
-import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -11,6 +10,7 @@ import pytest
 
 from projects.bevscope.utils import (ConfigError, download_failure_message,
                                      load_config, remote_checkpoints)
+import tiny
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER_CONFIG = ROOT / 'configs' / 'bevscope_bevformer.py'
@@ -25,15 +25,6 @@ def run_tool(*args):
         capture_output=True,
         text=True,
         timeout=300)
-
-
-def load_tool(name: str):
-    """A tool's module, imported from tools/ (to call its main())."""
-    spec = importlib.util.spec_from_file_location(f'bevscope_tool_{name}',
-                                                  ROOT / 'tools' / name)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 @pytest.fixture
@@ -147,7 +138,7 @@ def test_the_runner_keys_are_what_mmengine_reads():
 def test_train_accepts_the_smoke_run_options(tmp_path):
     """The README's smoke run and find_unused_parameters, through the
     tool's own parser."""
-    train = load_tool('train.py')
+    train = tiny.load_tool('train.py')
     args = train.parse_args([
         str(SYNTHETIC_CONFIG), '--work-dir',
         str(tmp_path), '--cfg-options', 'train_dataloader.dataset.indices=4',
@@ -192,7 +183,7 @@ def test_test_without_prepared_val_data_is_one_line(tmp_path):
     missing = tmp_path / 'none_val.pkl'
     # the data root exists: the message is the command that makes the file
     with pytest.raises(SystemExit) as err:
-        load_tool('test.py').main([
+        tiny.load_tool('test.py').main([
             str(PAPER_CONFIG),
             str(ckpt), '--work-dir',
             str(tmp_path / 'work'), '--cfg-options',
@@ -256,7 +247,7 @@ def test_train_without_network_says_which_weights(synthetic_infos, empty_hub,
         f'    dataset=dict(ann_file={synthetic_infos["val"]!r}, **{data}))\n'
         'test_dataloader = val_dataloader\n')
     with pytest.raises(SystemExit) as err:
-        load_tool('train.py').main(
+        tiny.load_tool('train.py').main(
             [str(config), '--work-dir',
              str(tmp_path / 'work')])
     message = err.value.code
@@ -270,7 +261,7 @@ def test_train_without_network_says_which_weights(synthetic_infos, empty_hub,
 
 
 def test_amp_selects_the_wrapper_for_the_device(monkeypatch, capsys):
-    tool = load_tool('train.py')
+    tool = tiny.load_tool('train.py')
     args = tool.parse_args([str(PAPER_CONFIG), '--amp'])
     assert isinstance(args, argparse.Namespace)
     cfg = tool.build_config(args)  # this machine: CUDA, bf16 CPU or neither

@@ -10,7 +10,6 @@ from pathlib import Path
 
 import pytest
 from mmdet3d.registry import DATASETS
-from test_tools import load_tool
 
 import tiny
 
@@ -74,7 +73,7 @@ def test_tensorboard_recipe_trains_the_smoke_run(synthetic_infos, tmp_path):
     cfg.dump(str(config))
     options = readme_smoke_options()
     assert 'train_dataloader.dataset.indices=4' in options, options
-    load_tool('train.py').main([
+    tiny.load_tool('train.py').main([
         str(config), '--work-dir',
         str(tmp_path / 'work'), '--cfg-options', *options
     ])

@@ -4,15 +4,18 @@ Importable as ``tiny`` from every test (``tests/`` is on ``sys.path``, as
 the folder of the root ``conftest.py``). Everything here is a function or a
 constant that the caller copies, so no test changes another's settings;
 ``window_ssim`` is the explicit-window SSIM that the SSIM tests and the CPU
-kernel's tests compare against.
+kernel's tests compare against; :func:`build` builds a model seeded;
+:func:`load_tool` imports a script of ``tools/`` (for its ``main``).
 """
 import copy
+import importlib.util
 from pathlib import Path
 
 import torch
 import torch.nn.functional as F
 
-CONFIGS = Path(__file__).resolve().parents[1] / 'configs'
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = ROOT / 'configs'
 #: ResNet-18 layout at 1/8 of the channels.
 RESNET = dict(type='mmdet.ResNet', depth=18, base_channels=8, norm_eval=False)
 #: The BEV of the tiny rigs: 40 m x 40 m around the ego car.
@@ -37,6 +40,59 @@ def bevformer(**kwargs) -> dict:
         dropout=0.0)
     cfg.update(kwargs)
     return cfg
+
+
+def bevdet(channels=(8, 8), neck_channels=None, **kwargs) -> dict:
+    """A BEVDet encoder on an 8x8 BEV with a two-stage SECOND + SECONDFPN.
+
+    Args:
+        channels (tuple[int, int]): SECOND's stage channels (the neck's
+            inputs). Defaults to (8, 8).
+        neck_channels (tuple[int, int], optional): SECONDFPN's outputs.
+            Defaults to None (``channels``).
+        **kwargs: Override keys (``type='BEVDet4DEncoder'``, bins, ...).
+    """
+    cfg = dict(
+        type='BEVDetEncoder',
+        in_channels=16,
+        context_channels=4,
+        depth_bins=(1.0, 41.0, 4.0),
+        bev_h=8,
+        bev_w=8,
+        pc_range=list(PC_RANGE),
+        bev_backbone=dict(
+            type='SECOND',
+            out_channels=list(channels),
+            layer_nums=[1, 1],
+            layer_strides=[1, 2]),
+        bev_neck=dict(
+            type='SECONDFPN',
+            in_channels=list(channels),
+            out_channels=list(neck_channels or channels),
+            upsample_strides=[1, 2]))
+    cfg.update(kwargs)
+    return cfg
+
+
+def build(cfg: dict, seed: int = 0):
+    """``MODELS.build(cfg)`` under ``torch.manual_seed(seed)``, weights
+    initialised (as the Runner does)."""
+    from mmdet3d.registry import MODELS
+    torch.manual_seed(seed)
+    model = MODELS.build(cfg)
+    model.init_weights()
+    return model
+
+
+def load_tool(name: str):
+    """``tools/<name>`` (``.py`` optional) imported as a module, to call
+    its ``main()``; each call a fresh module."""
+    name = name[:-3] if name.endswith('.py') else name
+    spec = importlib.util.spec_from_file_location(
+        f'bevscope_tool_{name}', ROOT / 'tools' / f'{name}.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def depth_head(**kwargs) -> dict:

@@ -22,13 +22,13 @@ from mmdet3d.registry import DATASETS
 from mmengine.dataset import pseudo_collate
 from mmengine.logging import MMLogger
 from mmengine.registry import init_default_scope
-from test_tools import load_tool
 
 import projects.bevscope  # noqa: F401 (registers the modules)
 from projects.bevscope.datasets.converters import (create_surround_infos,
                                                    nuscenes_converter)
 from projects.bevscope.utils import (BadImageError, ConversionError, DataError,
                                      image_defect)
+import tiny
 
 ROOT = Path(__file__).resolve().parents[2]
 VERSION = 'v1.0-mini'
@@ -333,7 +333,7 @@ def test_training_on_a_split_of_bad_images_prints_one_line(
         f'    dataset=dict(ann_file={synthetic_infos["val"]!r}, **{data}))\n'
         'test_dataloader = val_dataloader\n')
     with pytest.raises(SystemExit) as err:
-        load_tool('train.py').main(
+        tiny.load_tool('train.py').main(
             [str(config), '--work-dir',
              str(tmp_path / 'work')])
     message = err.value.code

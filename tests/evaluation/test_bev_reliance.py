@@ -1,5 +1,4 @@
 """BEV reliance: the arithmetic, the three configs, the tool end to end."""
-import importlib.util
 import json
 from pathlib import Path
 
@@ -97,16 +96,8 @@ def tiny_run(synthetic_infos, tmp_path):
     return tmp_path
 
 
-def load_tool():
-    spec = importlib.util.spec_from_file_location(
-        'bevscope_tool_bev_reliance', ROOT / 'tools' / 'bev_reliance.py')
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
-    return tool
-
-
 def test_tool_errors_are_one_line(tmp_path):
-    tool = load_tool()
+    tool = tiny.load_tool('bev_reliance')
     missing = tmp_path / 'none.pth'
     with pytest.raises(
             SystemExit, match=f'^error: checkpoint not found: {missing}$'):
@@ -119,7 +110,7 @@ def test_tool_errors_are_one_line(tmp_path):
 
 
 def test_tool_end_to_end(tiny_run, capsys):
-    tool = load_tool()
+    tool = tiny.load_tool('bev_reliance')
     out = tiny_run / 'reliance.json'
     tool.main([
         str(tiny_run / 'tiny.py'),

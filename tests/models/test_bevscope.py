@@ -50,13 +50,6 @@ def tiny_model_cfg(cam_names, bev=True, **kwargs):
     return cfg
 
 
-def build(cfg, seed=0):
-    torch.manual_seed(seed)
-    model = MODELS.build(cfg)
-    model.init_weights()
-    return model
-
-
 def rig(cam_names):
     """cam2ego (N, 4, 4): z forward along the yaw, x right, y down."""
     mats = []
@@ -132,7 +125,7 @@ def grad_norm(module):
 
 @pytest.mark.parametrize('bev', [True, False])
 def test_loss_keys_and_gradients(bev):
-    model = build(tiny_model_cfg(CAMS[:3], bev=bev))
+    model = tiny.build(tiny_model_cfg(CAMS[:3], bev=bev))
     inputs, samples = make_batch()
     losses = model.loss(inputs, samples)
     assert set(losses) == {
@@ -158,7 +151,7 @@ def test_joint_pose_and_spatio_temporal_sources():
     cfg = tiny_model_cfg(
         CAMS[:3], sources=('temporal', 'spatial', 'spatio_temporal'))
     cfg['pose_net'] = dict(cfg['pose_net'], pose_mode='joint')
-    model = build(cfg)
+    model = tiny.build(cfg)
     inputs, samples = make_batch(b=1)
     motions = {
         t:
@@ -194,7 +187,7 @@ def test_joint_pose_and_spatio_temporal_sources():
 
 
 def test_predict_gives_metric_depth_per_camera():
-    model = build(tiny_model_cfg(CAMS, init_depth=10.0)).eval()
+    model = tiny.build(tiny_model_cfg(CAMS, init_depth=10.0)).eval()
     inputs, samples = make_batch(b=1, cam_names=CAMS, frame_ids=(0, -1))
     with torch.no_grad():
         out = model.predict(inputs, samples)
@@ -214,7 +207,7 @@ def test_batch_elements_are_independent():
     tails) than a batch of one, whose float32 rounding differs; float64
     rounding through the network stays far below 1e-12.
     """
-    model = build(tiny_model_cfg(CAMS[:3])).eval().double()
+    model = tiny.build(tiny_model_cfg(CAMS[:3])).eval().double()
     inputs, samples = make_batch(b=2)
     inputs = {k: v.double() for k, v in inputs.items()}
     single = {k: v[1:] for k, v in inputs.items()}
@@ -228,7 +221,7 @@ def test_batch_elements_are_independent():
 
 def test_spatial_sources_use_the_extrinsics():
     # far depths, so that neighbouring views overlap
-    model = build(
+    model = tiny.build(
         tiny_model_cfg(
             CAMS[:3],
             sources=('spatial', ),
@@ -259,7 +252,7 @@ def test_spatial_sources_use_the_extrinsics():
 
 
 def test_bad_batches_give_clear_errors():
-    model = build(tiny_model_cfg(CAMS[:3]))
+    model = tiny.build(tiny_model_cfg(CAMS[:3]))
     inputs, samples = make_batch(cam_names=CAMS[:2])
     with pytest.raises(ValueError, match='2 cameras.*configured for 3'):
         model.loss(inputs, samples)
@@ -273,7 +266,7 @@ def test_bad_batches_give_clear_errors():
     with pytest.raises(ValueError, match='divisible by 32'):
         model.loss(inputs, samples)
     with pytest.raises(ValueError, match='use_bev'):
-        build(
+        tiny.build(
             tiny_model_cfg(
                 CAMS[:3],
                 bev=False,
@@ -282,13 +275,13 @@ def test_bad_batches_give_clear_errors():
 
 
 def test_checkpoint_from_another_architecture_is_refused():
-    model = build(tiny_model_cfg(CAMS[:3]))
-    same = build(tiny_model_cfg(CAMS[:3]), seed=1)
+    model = tiny.build(tiny_model_cfg(CAMS[:3]))
+    same = tiny.build(tiny_model_cfg(CAMS[:3]), seed=1)
     same.load_state_dict(model.state_dict())
     for (k, v), w in zip(same.state_dict().items(),
                          model.state_dict().values()):
         assert torch.equal(v, w), k
-    camera_only = build(tiny_model_cfg(CAMS[:3], bev=False))
+    camera_only = tiny.build(tiny_model_cfg(CAMS[:3], bev=False))
     with pytest.raises(
             RuntimeError, match='another architecture.*'
             'bev_encoder'):
@@ -296,11 +289,11 @@ def test_checkpoint_from_another_architecture_is_refused():
     wider = tiny_model_cfg(CAMS[:3])
     wider['depth_head'] = dict(wider['depth_head'], head_dims=4, grid=(3, 3))
     with pytest.raises(RuntimeError, match='shape mismatches'):
-        model.load_state_dict(build(wider).state_dict(), strict=False)
+        model.load_state_dict(tiny.build(wider).state_dict(), strict=False)
 
 
 def test_non_finite_loss_skips_the_update(monkeypatch):
-    model = build(tiny_model_cfg(CAMS[:3]))
+    model = tiny.build(tiny_model_cfg(CAMS[:3]))
     optim = torch.optim.Adam(model.parameters(), lr=1e-2)
     inputs, samples = make_batch(b=1)
     # one real step so that Adam has moments that a zero gradient would use
@@ -358,7 +351,7 @@ def test_true_depth_and_motion_minimise_the_photometric_loss(synthetic_infos):
     every camera's colours jittered (the losses see the raw images)."""
     cfg = synthetic_cfg(synthetic_infos, size=(96, 160), jitter=1.0)
     dataset = DATASETS.build(cfg.train_dataloader.dataset)
-    model = build(cfg.model)
+    model = tiny.build(cfg.model)
     np.random.seed(0)
     batch = model.data_preprocessor(pseudo_collate([dataset[0]]), True)
     inputs = batch['inputs']
@@ -411,7 +404,7 @@ def test_true_depth_and_motion_minimise_the_photometric_loss(synthetic_infos):
 def test_smoke_training_on_synthetic_world(synthetic_infos):
     cfg = synthetic_cfg(synthetic_infos)
     dataset = DATASETS.build(cfg.train_dataloader.dataset)
-    model = build(cfg.model)
+    model = tiny.build(cfg.model)
     data = pseudo_collate([dataset[0]])
     losses = model.loss(**model.data_preprocessor(data, True))
     sum(losses.values()).backward()
@@ -471,7 +464,7 @@ def test_ego_pose_motions_come_from_the_recorded_poses():
         got = model_cls().ego_motion(inputs, t)[0, 1].double().numpy()
         # float32 poses of metres: rounding ~1e-6 m, far below 1e-4
         assert np.allclose(got @ point, want, atol=1e-4)
-    model = build(tiny_model_cfg(CAMS[:3], motion_source='ego_pose'))
+    model = tiny.build(tiny_model_cfg(CAMS[:3], motion_source='ego_pose'))
     assert not any(p.requires_grad for p in model.pose_net.parameters())
     losses = model.loss(inputs, samples)
     sum(losses.values()).backward()
@@ -484,7 +477,7 @@ def test_ego_pose_motions_come_from_the_recorded_poses():
     for key in again:  # the same float32 computation, run twice
         assert torch.allclose(again[key], losses[key].detach(), rtol=1e-5)
     with pytest.raises(ValueError, match='motion_source'):
-        build(tiny_model_cfg(CAMS[:3], motion_source='gps'))
+        tiny.build(tiny_model_cfg(CAMS[:3], motion_source='gps'))
 
 
 def model_cls():

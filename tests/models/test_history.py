@@ -22,27 +22,10 @@ F64 = dict(dtype=torch.float64)
 YAWS = (0., 55.)  # two cameras looking ahead and front-left, degrees
 ENCODERS = dict(
     bevformer=tiny.bevformer(dropout=0.1),
-    bevdet4d=dict(
-        type='BEVDet4DEncoder',
-        in_channels=16,
-        context_channels=4,
-        # off the 5 m cell edges: camera 0 sits at x = 1 m looking along +x,
-        # so bins at 1 + 4k m put frustum points exactly on x = 10 m, a tie
-        # that float rounding settles either way (see edge_margin)
-        depth_bins=(1.5, 41.5, 4.0),
-        bev_h=8,
-        bev_w=8,
-        pc_range=[-20., -20., -2., 20., 20., 4.],
-        bev_backbone=dict(
-            type='SECOND',
-            out_channels=[8, 8],
-            layer_nums=[1, 1],
-            layer_strides=[1, 2]),
-        bev_neck=dict(
-            type='SECONDFPN',
-            in_channels=[8, 8],
-            out_channels=[8, 8],
-            upsample_strides=[1, 2])))
+    # off the 5 m cell edges: camera 0 sits at x = 1 m looking along +x,
+    # so bins at 1 + 4k m put frustum points exactly on x = 10 m, a tie
+    # that float rounding settles either way (see edge_margin)
+    bevdet4d=tiny.bevdet(type='BEVDet4DEncoder', depth_bins=(1.5, 41.5, 4.0)))
 ENCODERS['bevdet'] = dict(ENCODERS['bevdet4d'], type='BEVDetEncoder')
 
 
@@ -55,13 +38,6 @@ def model_cfg(encoder='bevformer', **kwargs):
                         max_depth=40.0)
     cfg.update(kwargs)
     return cfg
-
-
-def build(cfg, seed=0):
-    torch.manual_seed(seed)
-    model = MODELS.build(cfg)
-    model.init_weights()
-    return model
 
 
 def cam2ego_rig():
@@ -161,7 +137,7 @@ def test_history_frame_feeds_the_bev_only_with_temporal_bev():
     prev['imgs'] = inputs['imgs'].clone()
     prev['imgs'][:, :, 1] = torch.randn_like(prev['imgs'][:, :, 1])
     for temporal_bev in (True, False):
-        model = build(model_cfg(temporal_bev=temporal_bev)).eval()
+        model = tiny.build(model_cfg(temporal_bev=temporal_bev)).eval()
         with torch.no_grad():
             ref = model._forward(inputs, samples)['disp'][0]
             out_hist = model._forward(hist, samples)['disp'][0]
@@ -176,7 +152,7 @@ def test_history_frame_feeds_the_bev_only_with_temporal_bev():
 
 @pytest.mark.parametrize('encoder', ['bevformer', 'bevdet4d'])
 def test_history_is_built_in_eval_mode_without_gradient(encoder, monkeypatch):
-    model = build(model_cfg(encoder)).train()
+    model = tiny.build(model_cfg(encoder)).train()
     inputs, samples = make_sample(3, frame_ids=(0, -1, 1))
     calls, feats = [], []
     forward = type(model.bev_encoder).forward
@@ -217,7 +193,7 @@ def test_history_is_built_in_eval_mode_without_gradient(encoder, monkeypatch):
     changed = dict(inputs)
     changed['imgs'] = inputs['imgs'].clone()
     changed['imgs'][:, :, 3] += 3.
-    twin = build(model_cfg(encoder)).train()
+    twin = tiny.build(model_cfg(encoder)).train()
     twin.loss(changed, samples)
     assert torch.equal(twin.backbone.bn1.running_mean, stats)
     sum(losses.values()).backward()
@@ -288,9 +264,9 @@ def bevdet4d_scene():
     """
     runs = {}
     for dtype in (torch.float32, torch.float64):
-        cached = build(model_cfg('bevdet4d')).eval().to(dtype)
-        plain = build(model_cfg('bevdet4d',
-                                history_cache=False)).eval().to(dtype)
+        cached = tiny.build(model_cfg('bevdet4d')).eval().to(dtype)
+        plain = tiny.build(model_cfg('bevdet4d',
+                                     history_cache=False)).eval().to(dtype)
         run = dict(disp=[], state=[], lidar2global=[])
         calls_cached, _ = spy_history(cached)
         calls_plain, computed = spy_history(plain)
@@ -372,7 +348,7 @@ def test_history_cache_equals_the_recomputed_history_in_float32(
 
 
 def test_history_cache_falls_back_at_a_gap_a_new_scene_and_train():
-    model = build(model_cfg('bevformer')).eval()
+    model = tiny.build(model_cfg('bevformer')).eval()
     calls, _ = spy_history(model)
     run_scene(model, [0, 1, 2])
     assert calls == [1]
@@ -399,7 +375,7 @@ def test_history_cache_in_a_batch_computes_only_the_misses():
     """In float64: a batch of two runs other kernels than two of one
     (float32 would differ by its rounding, ~1e-7); 1e-12 as in the float64
     cache test above."""
-    model = build(model_cfg('bevdet4d')).eval().double()
+    model = tiny.build(model_cfg('bevdet4d')).eval().double()
     calls, _ = spy_history(model)
     run_scene(model, [0], dtype=torch.float64)
     batch = [make_sample(s, dtype=torch.float64) for s in (1, 4)]
@@ -408,7 +384,8 @@ def test_history_cache_in_a_batch_computes_only_the_misses():
     with torch.no_grad():
         both = model._forward(inputs, samples)['disp'][0]
     assert calls == [1, 1]  # sample 1 from the cache, sample 4 computed
-    alone = build(model_cfg('bevdet4d', history_cache=False)).eval().double()
+    alone = tiny.build(model_cfg('bevdet4d',
+                                 history_cache=False)).eval().double()
     with torch.no_grad():
         ref = [alone._forward(*b)['disp'][0] for b in batch]
     assert torch.allclose(both, torch.cat(ref), rtol=0, atol=1e-12)
@@ -416,8 +393,8 @@ def test_history_cache_in_a_batch_computes_only_the_misses():
 
 @pytest.mark.parametrize('encoder', ['bevformer', 'bevdet', 'bevdet4d'])
 def test_zero_bev_control_has_the_parameters_and_no_bev_information(encoder):
-    model = build(model_cfg(encoder, zero_bev=True)).eval()
-    full = build(model_cfg(encoder)).eval()
+    model = tiny.build(model_cfg(encoder, zero_bev=True)).eval()
+    full = tiny.build(model_cfg(encoder)).eval()
     assert sum(p.numel()
                for p in model.parameters()) == sum(p.numel()
                                                    for p in full.parameters())
@@ -439,7 +416,7 @@ def test_zero_bev_control_has_the_parameters_and_no_bev_information(encoder):
 
 @pytest.mark.parametrize('encoder', ['bevformer', 'bevdet', 'bevdet4d'])
 def test_every_encoder_trains_and_predicts_in_the_model(encoder):
-    model = build(model_cfg(encoder, sources=('temporal', )))
+    model = tiny.build(model_cfg(encoder, sources=('temporal', )))
     inputs, samples = make_sample(2, frame_ids=(0, -1, 1))
     losses = model.loss(inputs, samples)
     assert all(torch.isfinite(v) for v in losses.values())
@@ -486,7 +463,7 @@ def test_misfit_configs_are_build_errors():
 
 
 def test_batch_with_history_needs_matching_frames():
-    model = build(model_cfg()).eval()
+    model = tiny.build(model_cfg()).eval()
     inputs, samples = make_sample(1)
     samples[0].set_metainfo(dict(frame_ids=[0]))  # T = 2 but one id
     with pytest.raises(ValueError, match='history frame last'):

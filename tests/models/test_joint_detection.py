@@ -66,13 +66,6 @@ def tiny_model_cfg(det_head=None, **kwargs):
     return cfg
 
 
-def build(cfg, seed=0):
-    torch.manual_seed(seed)
-    model = MODELS.build(cfg)
-    model.init_weights()
-    return model
-
-
 def det_dataset(det_cfg, infos, split, **kwargs):
     """The det config's dataset of ``split`` on the test world, small."""
     loader = det_cfg.train_dataloader if split == 'train' else \
@@ -129,7 +122,7 @@ def train_losses(det_cfg, train_batch):
 # build-time: the grid, the classes
 # ----------------------------------------------------------------------
 def test_head_grid_is_the_encoders(det_cfg):
-    model = build(tiny_model_cfg(tiny_det_head(det_cfg)))
+    model = tiny.build(tiny_model_cfg(tiny_det_head(det_cfg)))
     head = model.det_head
     cell_x = (PC_RANGE[3] - PC_RANGE[0]) / BEV_SHAPE[1]
     cell_y = (PC_RANGE[4] - PC_RANGE[1]) / BEV_SHAPE[0]
@@ -168,7 +161,7 @@ def test_consistent_explicit_grid_builds(det_cfg):
     head['bbox_coder'].update(
         pc_range=PC_RANGE[:2], voxel_size=cell, out_size_factor=s)
     head['test_cfg'].update(voxel_size=cell, out_size_factor=s)
-    model = build(tiny_model_cfg(head))
+    model = tiny.build(tiny_model_cfg(head))
     assert model.det_head.train_cfg['grid_size'][:2] == [
         BEV_SHAPE[1] * s, BEV_SHAPE[0] * s
     ]
@@ -226,7 +219,7 @@ def test_det_head_needs_a_bev_and_det_only_a_head(det_cfg):
 
 def test_heatmap_prior_is_applied(det_cfg):
     """mmdet3d never runs SeparateHead.init_weights (nn.ModuleList)."""
-    model = build(tiny_model_cfg(tiny_det_head(det_cfg)))
+    model = tiny.build(tiny_model_cfg(tiny_det_head(det_cfg)))
     init_bias = det_cfg.model.det_head.separate_head.init_bias
     for task in model.det_head.task_heads:
         assert torch.allclose(task.heatmap[-1].bias, torch.tensor(init_bias))
@@ -348,7 +341,7 @@ def test_gt_boxes_through_prediction_path_give_ap_one(det_cfg,
                                                       synthetic_infos):
     """The glue loses nothing: predict -> NuScenesMetric gives AP 1."""
     dataset = det_dataset(det_cfg, synthetic_infos, 'val')
-    model = build(tiny_model_cfg(tiny_det_head(det_cfg))).eval()
+    model = tiny.build(tiny_model_cfg(tiny_det_head(det_cfg))).eval()
     head = model.det_head
     metric = METRICS.build(
         dict(

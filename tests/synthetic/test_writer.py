@@ -1,6 +1,5 @@
 """The synthetic dataset as the nuScenes devkit sees it, and bad input."""
 import filecmp
-import importlib.util
 import json
 import os
 import signal
@@ -22,13 +21,10 @@ from projects.bevscope.synthetic import (CAMERA_NAMES, SyntheticConfig,
                                          generate, load_dense_depth,
                                          load_instance_mask,
                                          load_instance_table, writer)
+import tiny
 
 ROOT = Path(__file__).resolve().parents[2]
-_spec = importlib.util.spec_from_file_location(
-    'create_synthetic_nuscenes',
-    ROOT / 'tools' / 'create_synthetic_nuscenes.py')
-cli = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(cli)
+cli = tiny.load_tool('create_synthetic_nuscenes')
 
 TABLES = ('category', 'attribute', 'visibility', 'instance', 'sensor',
           'calibrated_sensor', 'ego_pose', 'log', 'scene', 'sample',

@@ -13,6 +13,7 @@ from projects.bevscope.models.bev_encoders import (BaseBEVEncoder,
                                                    BEVDetEncoder)
 from projects.bevscope.models.bev_encoders.lss import (frustum_points,
                                                        voxel_pool)
+import tiny
 
 ROOT = Path(__file__).resolve().parents[3]
 PC_RANGE = (-20., -20., -2., 20., 20., 2.)  # 1 m cells on a 40 x 40 grid
@@ -37,23 +38,16 @@ def forward_camera(focal=20., img_shape=IMG_SHAPE, j=2, i=1):
 
 def small_encoder(cls=BEVDetEncoder, **kwargs):
     num_bins = len(torch.arange(*BINS))
-    cfg = dict(
+    cfg = tiny.bevdet(
+        channels=(4, 8),
+        neck_channels=(4, 4),
         in_channels=1 + num_bins,
         context_channels=2,
         depth_bins=BINS,
         bev_h=40,
         bev_w=40,
-        pc_range=PC_RANGE,
-        bev_backbone=dict(
-            type='SECOND',
-            out_channels=[4, 8],
-            layer_nums=[1, 1],
-            layer_strides=[1, 2]),
-        bev_neck=dict(
-            type='SECONDFPN',
-            in_channels=[4, 8],
-            out_channels=[4, 4],
-            upsample_strides=[1, 2]))
+        pc_range=PC_RANGE)
+    cfg.pop('type')
     cfg.update(kwargs)
     encoder = cls(**cfg)
     encoder.init_weights()
