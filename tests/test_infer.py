@@ -1,11 +1,11 @@
-"""tools/infer.py on the generated synthetic world.
+"""tools/infer.py and SurroundDepthInferencer on the synthetic world.
 
 A randomly initialised tiny model writes every output (checked for
 existence, size, layout and point count); a model whose prediction is the
 true depth puts its points on the LiDAR returns; bad input is one line and
-writes nothing.
+writes nothing; the inferencer called from Python gives the depth maps the
+tool writes.
 """
-import importlib.util
 import json
 import os
 import pickle
@@ -24,10 +24,13 @@ from mmdet3d.registry import MODELS
 from mmengine.registry import init_default_scope
 from mmengine.structures import PixelData
 
+from projects.bevscope.apis import (SurroundDepthInferencer, checkpoint_name,
+                                    folder_inputs, sample_folder, split_inputs)
 from projects.bevscope.models import SurroundDepthDataPreprocessor
 from projects.bevscope.synthetic import load_dense_depth
-from projects.bevscope.utils import load_config
-from projects.bevscope.visualization import colourise_depth, read_ply
+from projects.bevscope.utils import InferError, load_config
+from projects.bevscope.visualization import (colourise_depth, fit_frame,
+                                             read_ply)
 import tiny
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,10 +47,7 @@ SAMPLE_FILES = {f'depth_{c}.png'
                 } | {'mosaic.png', 'points.ply', 'bev.png', 'depth.npz'}
 
 init_default_scope('mmdet3d')
-_spec = importlib.util.spec_from_file_location('bevscope_infer',
-                                               ROOT / 'tools' / 'infer.py')
-infer = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(infer)
+infer = tiny.load_tool('infer')
 
 TINY = tiny.synthetic_overrides()
 
@@ -127,8 +127,11 @@ def test_every_output_of_a_scene(tiny, data_root, tmp_path, capsys):
     assert sorted(
         p.name for p in out.iterdir()) == sorted(folders) + [f'{scene}.mp4']
     # each picture's title names the scene, keyframe, sample and checkpoint
-    items = infer.dataset_items(
-        load_config(tiny['config']), infer.parse_args(argv))
+    items = split_inputs(
+        load_config(tiny['config']),
+        data_root=str(data_root),
+        scene=scene,
+        checkpoint=checkpoint_name(tiny['ckpt']))
     assert items['names'] == folders
     for title, token, k in zip(items['titles'], tokens, frames):
         for part in (scene, f'keyframe {k}', token, 'checkpoint '
@@ -194,14 +197,14 @@ def test_every_output_of_a_scene(tiny, data_root, tmp_path, capsys):
 
 def test_video_frames_of_another_size_are_fitted():
     first = np.full((10, 20, 3), 50, np.uint8)
-    same = infer.fit_frame(first, (10, 20))
+    same = fit_frame(first, (10, 20))
     assert same is first
-    small = infer.fit_frame(np.full((6, 20, 3), 90, np.uint8), (10, 20))
+    small = fit_frame(np.full((6, 20, 3), 90, np.uint8), (10, 20))
     assert small.shape == (10, 20, 3)
     assert (small[:6] == 90).all() and (small[6:] == 0).all()
     # one more title line: shrunk to fit, nothing cut off
     tall = np.full((20, 20, 3), 200, np.uint8)
-    fitted = infer.fit_frame(tall, (10, 20))
+    fitted = fit_frame(tall, (10, 20))
     assert fitted.shape == (10, 20, 3)
     assert (fitted[:, :10] == 200).all() and (fitted[:, 10:] == 0).all()
 
@@ -242,8 +245,12 @@ def test_true_depth_lands_on_the_lidar_points(data_root, tmp_path):
         str(out), '--data-root',
         str(data_root), '--num-samples', '2', '--num-workers', '0'
     ])
-    items = infer.dataset_items(cfg, args)
-    infer.run(TrueDepthModel(data_root), items, str(out), args, EVAL)
+    items = split_inputs(cfg, data_root=str(data_root), num_samples=2)
+    with pytest.warns(UserWarning, match='Checkpoint is not loaded'):
+        inferencer = SurroundDepthInferencer(cfg, device='cpu')
+    inferencer.model = TrueDepthModel(data_root)  # the prediction: truth
+    assert inferencer.eval_range == EVAL
+    infer.run(inferencer, items, str(out), args)
     subset = items['dataset']
     for idx in subset.indices:
         info = subset.dataset.get_data_info(idx)
@@ -252,7 +259,7 @@ def test_true_depth_lands_on_the_lidar_points(data_root, tmp_path):
         pts = np.fromfile(lidar, np.float32).reshape(-1, 5)[:, :3]
         homo = np.c_[pts.astype(np.float64), np.ones(len(pts))]
         ego = (homo @ np.array(info['lidar_points']['lidar2ego']).T)[:, :3]
-        folder = infer.sample_folder(info['frame_idx'], info['token'])
+        folder = sample_folder(info['frame_idx'], info['token'])
         xyz, _ = read_ply(out / folder / 'points.ply')
         errors, offset = [], 0
         for cam in CAMS:
@@ -387,3 +394,33 @@ def test_bad_input_is_one_line_and_writes_nothing(tiny, data_root, tmp_path):
         assert '\n' not in e.value.code
     assert not out.exists()
     assert sorted(os.listdir(tmp_path)) == ['camera_only.pth']
+
+
+def test_inferencer_from_python(tiny, data_root, tmp_path):
+    """``SurroundDepthInferencer(config, checkpoint)(infos)`` gives each
+    camera's depth map, the very maps tools/infer.py writes."""
+    folder = make_images_folder(data_root, tmp_path / 'mine', num_frames=1)
+    out = tmp_path / 'out'
+    infer.main([
+        tiny['config'], tiny['ckpt'], '--out',
+        str(out), '--images',
+        str(folder), '--num-workers', '0', '--device', 'cpu'
+    ])
+    inferencer = SurroundDepthInferencer(
+        tiny['config'], tiny['ckpt'], device='cpu')
+    assert inferencer.cam_names == CAMS
+    infos = folder_inputs(inferencer.cfg, str(folder))['dataset']
+    result = inferencer(infos)
+    assert len(result['predictions']) == 1
+    pred = result['predictions'][0]
+    assert pred['token'] == 'frame_000000' and pred['cam_names'] == CAMS
+    assert pred['depth'].shape == (len(CAMS), ) + SIZE
+    written = np.load(out / 'frame_000000' / 'depth.npz')
+    for i, cam in enumerate(CAMS):
+        assert np.array_equal(pred['depth'][i], written[cam])
+    samples = inferencer(infos[0], return_datasamples=True)['predictions']
+    assert torch.equal(samples[0].pred_depth.depth,
+                       torch.from_numpy(pred['depth']))
+    # a checkpoint that is not there is said, not a traceback
+    with pytest.raises(InferError, match='checkpoint not found'):
+        SurroundDepthInferencer(tiny['config'], str(tmp_path / 'none.pth'))

@@ -6,9 +6,11 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from projects.bevscope.evaluation import compute_depth_errors
+from projects.bevscope.evaluation import (SurroundDepthMetric,
+                                          compute_depth_errors)
 from projects.bevscope.evaluation.functional import (depth_at_original,
-                                                     median_ratio,
+                                                     lidar_abs_rel,
+                                                     match_lidar, median_ratio,
                                                      pixels_to_input,
                                                      sample_depth)
 
@@ -133,3 +135,40 @@ def test_depth_at_original_upsamples_and_blanks_the_crop():
     out = depth_at_original(depth, crop, (height, width + 3))
     assert (out[:, :3] == 0).all()
     assert torch.allclose(out[:, 3:], depth, atol=1e-5)
+
+
+def test_lidar_matching_and_per_point_errors_by_hand():
+    """The metric's LiDAR matching, once: range, crop, median scaling.
+
+    A 2x resize (original pixel u -> 2u + 0.5) of a prediction that is 10 m
+    on the left half and 20 m on the right; GT at 5, 20, 10 m on the
+    image, one at 100 m (out of range) and one the crop removed.
+    """
+    depth = torch.full((4, 6), 10.0)
+    depth[:, 3:] = 20.0
+    aug = torch.tensor([[2., 0., 0.5], [0., 2., 0.5], [0., 0., 1.]])
+    # each GT point lands between four input pixels of one value
+    gt = torch.tensor([[0., 0., 5.], [2., 0., 20.], [0., 1., 10.],
+                       [1., 1., 100.], [5., 0., 10.]])
+    match = match_lidar(depth, gt, aug, (0.1, 80.0))
+    assert match['num_in_range'] == 4
+    assert match['gt'].tolist() == [5.0, 20.0, 10.0]  # u' = 10.5: cropped
+    assert match['pred'].tolist() == [10.0, 20.0, 10.0]
+    assert match['uv'].tolist() == [[0, 0], [2, 0], [0, 1]]
+    assert match['uv_input'].tolist() == [[0.5, 0.5], [4.5, 0.5], [0.5, 2.5]]
+    # median(gt) 10 / median(pred) 10: unscaled
+    errors = lidar_abs_rel(depth, gt.numpy(), aug.numpy(), (0.1, 80.0))
+    assert errors['abs_rel'] == pytest.approx([1.0, 0.0, 0.0])
+    # the metric's Abs Rel of the image is their mean
+    metric = SurroundDepthMetric()
+    metric.process(None, [
+        dict(
+            token='t',
+            cam_names=['CAM'],
+            img_aug_matrix=aug[None].numpy(),
+            pred_depth=dict(depth=depth[None]),
+            gt_depth=[gt.numpy()])
+    ])
+    image = metric.results[0]['cams']['CAM']['lidar']
+    assert image['num_in_range'] == 4 and image['num_used'] == 3
+    assert image['full']['median']['abs_rel'] == pytest.approx(1 / 3)

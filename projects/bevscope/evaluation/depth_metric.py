@@ -10,8 +10,9 @@ from mmengine.logging import print_log
 from mmengine.structures import BaseDataElement
 from terminaltables import AsciiTable
 
-from .functional import (DEPTH_METRICS, compute_depth_errors, median_ratio,
-                         pixels_to_input, sample_depth)
+from ..utils.fileio import atomic_open
+from .functional import (DEPTH_METRICS, compute_depth_errors, match_lidar,
+                         median_ratio, pixels_to_input, scale_depth)
 
 #: Scaling protocols, each always reported; 'median' gives the headline keys.
 PROTOCOLS = ('median', 'scale_aware')
@@ -213,24 +214,18 @@ class SurroundDepthMetric(BaseMetric):
                         continue
                     rows.append([
                         sample['token'], cam, kind, sample['dynamic'],
-                        res['num_used'], res['gt_median'],
-                        res['pred_median'], res['median_ratio'],
-                        full['median']['abs_rel'], full['median']['sq_rel'],
+                        res['num_used'], res['gt_median'], res['pred_median'],
+                        res['median_ratio'], full['median']['abs_rel'],
+                        full['median']['sq_rel'],
                         full['scale_aware']['abs_rel'],
                         full['scale_aware']['sq_rel']
                     ])
         path = os.path.abspath(self.per_image_file)
         os.makedirs(os.path.dirname(path), exist_ok=True)
-        tmp = f'{path}.tmp{os.getpid()}'
-        try:
-            with open(tmp, 'w', newline='') as f:
-                writer = csv.writer(f)
-                writer.writerow(columns)
-                writer.writerows(rows)
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.remove(tmp)
+        with atomic_open(path, 'w', newline='') as f:
+            writer = csv.writer(f)
+            writer.writerow(columns)
+            writer.writerows(rows)
         print_log(
             f'SurroundDepthMetric: {len(rows)} per-image rows written to '
             f'{path}',
@@ -411,23 +406,18 @@ class SurroundDepthMetric(BaseMetric):
         if gt.dim() != 2 or gt.shape[1] != 3:
             raise ValueError(f'SurroundDepthMetric: {where}: `gt_depth` must '
                              f'be (M, 3) (u, v, depth), got {tuple(gt.shape)}')
-        in_range = (gt[:, 2] > self.eval_min_depth) & (
-            gt[:, 2] < self.eval_max_depth)
+        depth_range = (self.eval_min_depth, self.eval_max_depth)
+        match = match_lidar(depth, gt, aug, depth_range)
         result = dict(
             num_gt=len(gt),
-            num_in_range=int(in_range.sum()),
+            num_in_range=match['num_in_range'],
             num_used=0,
             full=dict.fromkeys(PROTOCOLS),
             moving_objects=dict.fromkeys(PROTOCOLS))
         if result['num_in_range'] == 0:
             return result
-        gt = gt[in_range].to(depth.device)
-        read = sample_depth(depth.float(), pixels_to_input(gt[:, :2], aug))
-        keep = read['inside']
-        pred = read['depth'][keep].cpu().numpy().astype(np.float64)
-        gt = gt[keep].cpu().numpy().astype(np.float64)
-        return self._score(result, gt[:, 2], pred,
-                           self._in_moving_boxes(gt[:, :2], boxes), where)
+        return self._score(result, match['gt'], match['pred'],
+                           self._in_moving_boxes(match['uv'], boxes), where)
 
     def _process_dense(self, depth: torch.Tensor, gt: torch.Tensor,
                        aug: torch.Tensor, boxes: Optional[np.ndarray],
@@ -492,9 +482,8 @@ class SurroundDepthMetric(BaseMetric):
         result['gt_median'] = float(np.median(gt))
         result['pred_median'] = float(np.median(pred))
         for protocol, ratio in ratios.items():
-            # Clamped after scaling, as SurroundDepth's protocol.
-            scaled = np.clip(pred * ratio, self.eval_min_depth,
-                             self.eval_max_depth)
+            scaled = scale_depth(pred, ratio,
+                                 (self.eval_min_depth, self.eval_max_depth))
             result['full'][protocol] = compute_depth_errors(gt, scaled)
             if moving.any():
                 result['moving_objects'][protocol] = compute_depth_errors(

@@ -3,8 +3,10 @@
 :class:`~projects.bevscope.evaluation.SurroundDepthMetric` composes them:
 map the sparse ground-truth pixels into the network input
 (:func:`pixels_to_input`), read the prediction there bilinearly
-(:func:`sample_depth`), scale (:func:`median_ratio`) and score
-(:func:`compute_depth_errors`).
+(:func:`sample_depth`), both in :func:`match_lidar`, scale
+(:func:`median_ratio`, :func:`scale_depth`) and score
+(:func:`compute_depth_errors`); ``tools/infer.py``'s error map reads the
+same matching (:func:`lidar_abs_rel`).
 """
 from typing import Dict, Sequence, Union
 
@@ -129,6 +131,76 @@ def sample_depth(depth: Tensor, uv: Tensor) -> Dict[str, Tensor]:
         align_corners=False)
     inside = ((uv >= -0.5) & (uv <= scale - 0.5)).all(dim=1)
     return dict(depth=values.reshape(-1), inside=inside)
+
+
+def match_lidar(depth: Tensor, gt: Tensor, img_aug_matrix: Tensor,
+                depth_range: Sequence[float]) -> Dict:
+    """The prediction at one camera's LiDAR points, the metric's matching.
+
+    GT points with ``min < depth < max`` are mapped into the network input
+    (:func:`pixels_to_input`) and the prediction is read bilinearly there
+    (:func:`sample_depth`); points that the crop removed are dropped.
+
+    Args:
+        depth (Tensor): (H, W) predicted depth at the network input.
+        gt (Tensor): (M, 3) GT points u, v, depth at the original
+            resolution, float32.
+        img_aug_matrix (Tensor): (3, 3) original -> network-input pixels.
+        depth_range (Sequence[float]): Evaluation ``(min, max)`` depth.
+
+    Returns:
+        dict: ``num_in_range`` (int), and for the K points kept, float64
+        numpy arrays ``gt`` (K,) and ``pred`` (K,) depths, ``uv`` (K, 2)
+        original pixels and ``uv_input`` (K, 2) network-input pixels.
+    """
+    in_range = (gt[:, 2] > depth_range[0]) & (gt[:, 2] < depth_range[1])
+    gt = gt[in_range].to(depth.device)
+    uv_input = pixels_to_input(gt[:, :2], img_aug_matrix)
+    read = sample_depth(depth.float(), uv_input)
+    keep = read['inside']
+    return dict(
+        num_in_range=int(in_range.sum()),
+        gt=_as_float64(gt[keep, 2]),
+        pred=_as_float64(read['depth'][keep]),
+        uv=_as_float64(gt[keep, :2]),
+        uv_input=_as_float64(uv_input[keep]))
+
+
+def scale_depth(pred: np.ndarray, ratio: float,
+                depth_range: Sequence[float]) -> np.ndarray:
+    """``pred * ratio`` clamped to the evaluation range, as SurroundDepth
+    clamps after scaling."""
+    return np.clip(pred * ratio, depth_range[0], depth_range[1])
+
+
+def lidar_abs_rel(depth: Tensor, gt: ArrayLike, img_aug_matrix: ArrayLike,
+                  depth_range: Sequence[float]) -> Dict[str, np.ndarray]:
+    """Abs Rel of one camera at each of its LiDAR points, median scaled.
+
+    The metric's headline protocol (:func:`match_lidar`, the image's
+    :func:`median_ratio`, :func:`scale_depth`) per point instead of
+    averaged.
+
+    Args:
+        depth (Tensor): (H, W) predicted depth, metres.
+        gt (np.ndarray | Tensor): (M, 3) u, v, depth at the original
+            resolution.
+        img_aug_matrix (np.ndarray | Tensor): (3, 3) original ->
+            network-input pixel map.
+        depth_range (Sequence[float]): Evaluation ``(min, max)`` depth.
+
+    Returns:
+        dict: ``uv`` (K, 2) network-input pixels and ``abs_rel`` (K,).
+    """
+    gt = torch.as_tensor(np.asarray(gt, dtype=np.float32)).reshape(-1, 3)
+    aug = torch.as_tensor(np.asarray(img_aug_matrix, dtype=np.float32))
+    match = match_lidar(depth.float().cpu(), gt, aug, depth_range)
+    if len(match['gt']) == 0:
+        return dict(uv=np.zeros((0, 2)), abs_rel=np.zeros(0))
+    pred = scale_depth(match['pred'], median_ratio(match['gt'], match['pred']),
+                       depth_range)
+    return dict(
+        uv=match['uv_input'], abs_rel=np.abs(pred - match['gt']) / match['gt'])
 
 
 def depth_at_original(depth: Tensor, img_aug_matrix: ArrayLike,

@@ -32,6 +32,12 @@ class ConversionError(DataError):
     """A dataset that ``tools/create_data.py`` cannot convert."""
 
 
+class InferError(DataError):
+    """Input that inference (``tools/infer.py``,
+    :class:`~projects.bevscope.apis.SurroundDepthInferencer`) cannot use:
+    a checkpoint, a sample selection, a camera folder."""
+
+
 def one_line(err: DataError) -> str:
     """The message of a data error as one line.
 

@@ -7,6 +7,8 @@ from .depth_vis import (BEV_COLOURS, NUSCENES_LAYOUT, add_title, bev_image,
                         surround_mosaic, wrap_text)
 from .point_cloud import (depth_to_points, read_ply, surround_point_cloud,
                           write_ply)
+from .sample_writer import SampleWriter, box_corners, write_rgb
+from .video import Video, fit_frame
 
 __all__ = [
     'BEV_COLOURS', 'NUSCENES_LAYOUT', 'add_title', 'bev_image', 'brighten',
@@ -14,5 +16,6 @@ __all__ = [
     'colourise_depth', 'depth_bar', 'depth_panel', 'depth_ticks',
     'depth_to_unit', 'error_mosaic', 'legend_band', 'surround_mosaic',
     'wrap_text', 'depth_to_points', 'read_ply', 'surround_point_cloud',
-    'write_ply'
+    'write_ply', 'SampleWriter', 'box_corners', 'write_rgb', 'Video',
+    'fit_frame'
 ]
