@@ -1,7 +1,7 @@
 """BEV reliance: how much a checkpoint's depth reads the BEV's content.
 
-DESIGN "The BEV must be read, not just present": a depth head can learn to
-need *some* BEV without reading it. A checkpoint is evaluated three ways on
+docs/design.md "The BEV must be read, not just present": a depth head can learn
+to need *some* BEV without reading it. A checkpoint is evaluated three ways on
 the test split, the same samples and frames each time:
 
 - ``own``: every sample with its own BEV (the config as it is);

@@ -187,10 +187,10 @@ class SurroundColorJitter(BaseTransform):
     """Colour jitter drawn per camera, identical across its frames.
 
     The networks see the jittered frames; the photometric losses must not
-    (DESIGN "Losses"): the jitter is drawn independently per camera, like
-    real exposure differences, so a cross-camera comparison of jittered
-    images would compare differently coloured pictures. The un-jittered
-    frames are therefore kept as ``imgs_raw`` (packed by
+    (docs/design.md "Losses"): the jitter is drawn independently per camera,
+    like real exposure differences, so a cross-camera comparison of jittered
+    images would compare differently coloured pictures. The un-jittered frames
+    are therefore kept as ``imgs_raw`` (packed by
     ``PackSurroundInputs``, used by the losses), only while the transform
     is on (``enabled`` and ``prob > 0``). They share the arrays of the
     cameras that are not jittered, so no image is copied here. All frames

@@ -112,10 +112,10 @@ def bev_attention_shares(model: nn.Module, inputs: dict,
 class BEVDiagnosticsHook(Hook):
     """Log every ``interval`` iterations how much the depth head uses the BEV.
 
-    Two readings of one training iteration (issue 27, DESIGN "The BEV must
-    be read"), each a scalar of the message hub (``bev/...``, outside the
-    ``train/`` names that the LogProcessor averages over its window) and of
-    the visualizer at that iteration's step (one line of
+    Two readings of one training iteration (issue 27, docs/design.md "The
+    BEV must be read"), each a scalar of the message hub (``bev/...``,
+    outside the ``train/`` names that the LogProcessor averages over its
+    window) and of the visualizer at that iteration's step (one line of
     ``vis_data/scalars.json``, TensorBoard), also printed in one log line:
 
     - ``bev/attn_share_s{k}_l{j}``: per fused scale k and fusion layer j,

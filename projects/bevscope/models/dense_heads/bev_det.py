@@ -1,9 +1,8 @@
 """Glue between the BEV encoder and an mmdet3d 3D detection head.
 
-Joint detection (DESIGN "BEV encoders") reuses mmdet3d's ``CenterHead``
-(``SeparateHead``, ``CenterPointBBoxCoder``, mmdet's ``GaussianFocalLoss``
-and ``L1Loss``) unchanged on the encoder's BEV. Only three things are done
-here:
+Joint detection (docs/design.md "BEV encoders") reuses mmdet3d's ``CenterHead``
+(``SeparateHead``, ``CenterPointBBoxCoder``, mmdet's ``GaussianFocalLoss`` and
+``L1Loss``) unchanged on the encoder's BEV. Only three things are done here:
 
 - :func:`fit_det_head` states the head's grid from the encoder's: the BEV
   is CenterHead's heatmap (row ``i`` along LiDAR +y, column ``j`` along
