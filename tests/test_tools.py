@@ -293,7 +293,7 @@ def test_amp_selects_the_wrapper_for_the_device(monkeypatch, capsys):
 def test_scale_tail_reads_the_metric_rows(tmp_path, capsys):
     """Per-camera means and factors, and the worst images first, from
     rows as ``SurroundDepthMetric(per_image_file=...)`` writes them."""
-    tool = load_tool('scale_tail.py')
+    tool = tiny.load_tool('scale_tail.py')
     header = ('token,camera,gt,dynamic,num_used,gt_median,pred_median,'
               'median_ratio,abs_rel_median,sq_rel_median,'
               'abs_rel_scale_aware,sq_rel_scale_aware\n')
