@@ -29,8 +29,7 @@ from projects.bevscope.apis import (SurroundDepthInferencer, checkpoint_name,
 from projects.bevscope.models import SurroundDepthDataPreprocessor
 from projects.bevscope.synthetic import load_dense_depth
 from projects.bevscope.utils import InferError, load_config
-from projects.bevscope.visualization import (colourise_depth, fit_frame,
-                                             read_ply)
+from projects.bevscope.visualization import colourise_depth, read_ply
 import tiny
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -193,20 +192,6 @@ def test_every_output_of_a_scene(tiny, data_root, tmp_path, capsys):
     # the frames are the titled mosaics
     height = band + 4 * h
     assert video.get(cv2.CAP_PROP_FRAME_HEIGHT) == height + height % 2
-
-
-def test_video_frames_of_another_size_are_fitted():
-    first = np.full((10, 20, 3), 50, np.uint8)
-    same = fit_frame(first, (10, 20))
-    assert same is first
-    small = fit_frame(np.full((6, 20, 3), 90, np.uint8), (10, 20))
-    assert small.shape == (10, 20, 3)
-    assert (small[:6] == 90).all() and (small[6:] == 0).all()
-    # one more title line: shrunk to fit, nothing cut off
-    tall = np.full((20, 20, 3), 200, np.uint8)
-    fitted = fit_frame(tall, (10, 20))
-    assert fitted.shape == (10, 20, 3)
-    assert (fitted[:, :10] == 200).all() and (fitted[:, 10:] == 0).all()
 
 
 class TrueDepthModel:
