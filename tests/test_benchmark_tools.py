@@ -71,7 +71,7 @@ def test_amp_worker_times_both_steps(tmp_path):
     config.write_text(
         f"_base_ = ['{tiny.CONFIGS / 'bevscope_bevformer_synthetic.py'}']\n"
         f'model = {tiny.synthetic_overrides()!r}\n')
-    benchmark = load_tool('benchmark')
+    benchmark = tiny.load_tool('benchmark')
     args = benchmark.parse_args([
         '--config',
         str(config), '--iters', '1', '--threads', '1', '--amp', '--device',
