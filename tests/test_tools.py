@@ -318,8 +318,10 @@ def test_scale_tail_reads_the_metric_rows(tmp_path, capsys):
     assert table['CAM_FRONT']['gt_median'] == pytest.approx(15)
     tool.main([str(path), '--worst', '2'])
     out = capsys.readouterr().out
-    worst = [ln for ln in out.splitlines() if ln.startswith('| s') and
-             not ln.startswith('| sample')]
+    worst = [
+        ln for ln in out.splitlines()
+        if ln.startswith('| s') and not ln.startswith('| sample')
+    ]
     assert worst[0].startswith('| s1 | CAM_BACK_RIGHT | 5.700 |')
     assert worst[1].startswith('| s2 | CAM_FRONT | 0.160 |')
     assert len(tool.load_rows(str(path), 'lidar')) == 1

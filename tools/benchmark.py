@@ -292,7 +292,10 @@ def timed(fn, iters: int, device: str, clock: str = 'wall') -> float:
     return statistics.median(times)
 
 
-def timed_pair(fn_a, fn_b, iters: int, device: str,
+def timed_pair(fn_a,
+               fn_b,
+               iters: int,
+               device: str,
                clock: str = 'wall') -> tuple:
     """Median times of ``fn_a`` and ``fn_b`` in ``iters`` interleaved
     rounds after one warm-up of each; the order within a round alternates.

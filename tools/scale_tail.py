@@ -40,8 +40,8 @@ def load_rows(path: str, gt=None) -> List[dict]:
         raise SystemExit(f'error: cannot read {path}: {err}')
     if not rows:
         raise SystemExit(f'error: {path} has no rows')
-    missing = {'token', 'camera', 'gt', 'median_ratio',
-               'abs_rel_scale_aware'} - set(rows[0])
+    missing = {'token', 'camera', 'gt', 'median_ratio', 'abs_rel_scale_aware'
+               } - set(rows[0])
     if missing:
         raise SystemExit(f'error: {path} lacks the columns '
                          f'{sorted(missing)} of a per_image_file')
@@ -76,8 +76,7 @@ def per_camera(rows: List[dict]) -> Dict[str, dict]:
         table[cam] = dict(
             images=len(rs),
             abs_rel=statistics.fmean(r['abs_rel_median'] for r in rs),
-            scale_aware=statistics.fmean(r['abs_rel_scale_aware']
-                                         for r in rs),
+            scale_aware=statistics.fmean(r['abs_rel_scale_aware'] for r in rs),
             ratio_min=min(ratio),
             ratio_median=statistics.median(ratio),
             ratio_max=max(ratio),
@@ -92,11 +91,10 @@ def report(rows: List[dict], worst: int) -> str:
         '|---|---|---|---|---|---|'
     ]
     for cam, c in per_camera(rows).items():
-        lines.append(
-            f'| {cam} | {c["images"]} | {c["abs_rel"]:.3f} | '
-            f'{c["scale_aware"]:.3f} | {c["ratio_min"]:.2f} / '
-            f'{c["ratio_median"]:.2f} / {c["ratio_max"]:.2f} | '
-            f'{c["gt_median"]:.1f} |')
+        lines.append(f'| {cam} | {c["images"]} | {c["abs_rel"]:.3f} | '
+                     f'{c["scale_aware"]:.3f} | {c["ratio_min"]:.2f} / '
+                     f'{c["ratio_median"]:.2f} / {c["ratio_max"]:.2f} | '
+                     f'{c["gt_median"]:.1f} |')
     lines += [
         '', f'the {worst} images with the largest scale-aware Abs Rel:', '',
         '| sample | camera | scale-aware | Abs Rel | factor | GT median (m) '

@@ -403,10 +403,10 @@ def test_per_image_file_gives_each_image_its_ratio(tmp_path):
     path = tmp_path / 'sub' / 'per_image.csv'
     evaluate(samples, per_image_file=str(path))
     rows = list(csv.DictReader(path.open()))
-    assert [(r['token'], r['camera']) for r in rows] == [
-        ('a', 'CAM_FRONT'), ('a', 'CAM_BACK'), ('b', 'CAM_FRONT'),
-        ('b', 'CAM_BACK')
-    ]
+    assert [(r['token'], r['camera']) for r in rows] == [('a', 'CAM_FRONT'),
+                                                         ('a', 'CAM_BACK'),
+                                                         ('b', 'CAM_FRONT'),
+                                                         ('b', 'CAM_BACK')]
     for row, k in zip(rows, (2, 3, 0.5, 2)):
         assert row['gt'] == 'lidar'
         assert int(row['num_used']) == len(uv)

@@ -11,10 +11,10 @@ read from ``/proc/cpuinfo`` flags.
 import pytest
 import torch
 from mmengine.optim import build_optim_wrapper
+from test_bevscope import CAMS, build, make_batch, tiny_model_cfg
 
 from projects.bevscope.engine import CPUBF16OptimWrapper, cpu_bf16_support
 from projects.bevscope.models.geometry import pose_vec_to_mat
-from test_bevscope import CAMS, build, make_batch, tiny_model_cfg
 
 CPUINFO = '''processor\t: 0
 vendor_id\t: AuthenticAMD
@@ -84,9 +84,7 @@ def test_networks_run_in_bf16_and_losses_in_float32():
     seen = record_dtypes(model)
     wrapper = build_optim_wrapper(
         model,
-        dict(
-            type='CPUBF16OptimWrapper',
-            optimizer=dict(type='Adam', lr=1e-3)))
+        dict(type='CPUBF16OptimWrapper', optimizer=dict(type='Adam', lr=1e-3)))
     assert isinstance(wrapper, CPUBF16OptimWrapper)
     before = {k: v.clone() for k, v in model.state_dict().items()}
     with wrapper.optim_context(model):
@@ -98,8 +96,7 @@ def test_networks_run_in_bf16_and_losses_in_float32():
     wrapper.update_params(sum(losses.values()))
     params = list(model.parameters())
     assert all(p.dtype == torch.float32 for p in params)
-    assert all(p.grad is None or p.grad.dtype == torch.float32
-               for p in params)
+    assert all(p.grad is None or p.grad.dtype == torch.float32 for p in params)
     moved = [
         k for k, v in model.state_dict().items()
         if v.is_floating_point() and not torch.equal(v, before[k])

@@ -62,8 +62,8 @@ def cpu_bf16_support(cpuinfo: Optional[str] = None) -> Tuple[bool, str]:
         found, or what is missing.
     """
     if cpuinfo is None:
-        if platform.system() != 'Linux' or platform.machine() not in (
-                'x86_64', 'AMD64'):
+        if platform.system() != 'Linux' or platform.machine() not in ('x86_64',
+                                                                      'AMD64'):
             return False, (f'bf16 support not detected on '
                            f'{platform.system()} {platform.machine()} '
                            '(only x86 Linux is checked)')

@@ -1,9 +1,10 @@
 """BEVScope: self-supervised surround-view depth with BEV features.
 
-The detector ties the parts together (DESIGN "Data flow"): a shared ResNet
-reads every camera of the target frame (its stem feature at stride 2 and
-four stages), an FPN neck feeds the BEV encoder, :class:`ScopeHead` fuses
-the image features with the BEV and decodes disparity at four scales, the
+The detector ties the parts together (docs/design.md "Data flow"): a
+shared ResNet reads every camera of the target frame (its stem feature at
+stride 2 and four stages), an FPN neck feeds the BEV encoder,
+:class:`ScopeHead` fuses the image features with the BEV and decodes
+disparity at four scales, the
 pose network predicts each camera's motion to the adjacent frames, and the
 photometric, smoothness, pose- and depth-consistency losses supervise it.
 """
@@ -82,8 +83,8 @@ class BEVScope(Base3DDetector):
     neighbour composed with the extrinsics). Warped pixels outside a source
     image never win; the unwarped temporal sources are the automasking
     candidates. ``spatial_mode`` says where the cross-camera sources go:
-    ``'separate'`` (DESIGN "Losses", SurroundDepth): the temporal sources
-    compete in one per-pixel minimum (``loss_photometric``) and the
+    ``'separate'`` (docs/design.md "Losses", SurroundDepth): the temporal
+    sources compete in one per-pixel minimum (``loss_photometric``) and the
     cross-camera ones form a term of their own (``loss_spatial``: their
     per-pixel minimum, plain photometric error, no automasking, counted
     only where a neighbour sees the pixel, times ``spatial_weight``), which
@@ -154,11 +155,11 @@ class BEVScope(Base3DDetector):
             frame, while the features, the depth and a detection head use
             the sample's own. It gives a head that reads the BEV's content
             a wrong scene at the right statistics; a zeroed BEV only tests
-            that some BEV is there (DESIGN "The BEV must be read"). The
-            partner's history state is computed from its history frame (as
-            in training and at a cache miss): the test-time cache neither
-            gives it nor keeps it, and keeps the sample's own states as
-            without the swap. Test time only. Defaults to False.
+            that some BEV is there (docs/design.md "The BEV must be
+            read"). The partner's history state is computed from its
+            history frame (as in training and at a cache miss): the
+            test-time cache neither gives it nor keeps it, and keeps the
+            sample's own states as without the swap. Test time only. Defaults to False.
         history_cache (bool): Reuse the previous keyframe's state in
             scene-ordered evaluation (see above). Defaults to True.
         min_depth (float): Depth of disparity 1, metres. Defaults to 0.1.
@@ -1096,8 +1097,8 @@ class BEVScope(Base3DDetector):
             ``NuScenesMetric`` reads them).
         """
         out = self._forward(inputs, data_samples)
-        depth = self._to_depth(out['disp'][0].float(),
-                               inputs['cam2img'][:, :, 0])
+        cam2img = inputs['cam2img'][:, :, 0]
+        depth = self._to_depth(out['disp'][0].float(), cam2img)
         for sample, d in zip(data_samples, depth):
             sample.pred_depth = PixelData(depth=d[:, 0])
         if self.det_head is not None:

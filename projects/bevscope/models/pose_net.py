@@ -173,8 +173,7 @@ class SurroundPoseNet(BaseModule):
             if self.pose_mode == 'joint':
                 # Ego motion T (ego frame) -> camera i: E_i^-1 T E_i.
                 motion = conjugate(
-                    motion.expand(b, n, 4, 4),
-                    inverse(at_least_fp32(cam2ego)))
+                    motion.expand(b, n, 4, 4), inverse(at_least_fp32(cam2ego)))
             elif self.pose_mode == 'rig':
                 motion = rig_average(motion, cam2ego)
         return dict(
