@@ -159,7 +159,8 @@ class BEVScope(Base3DDetector):
             read"). The partner's history state is computed from its
             history frame (as in training and at a cache miss): the
             test-time cache neither gives it nor keeps it, and keeps the
-            sample's own states as without the swap. Test time only. Defaults to False.
+            sample's own states as without the swap. Test time only.
+            Defaults to False.
         history_cache (bool): Reuse the previous keyframe's state in
             scene-ordered evaluation (see above). Defaults to True.
         min_depth (float): Depth of disparity 1, metres. Defaults to 0.1.
