@@ -11,10 +11,11 @@ read from ``/proc/cpuinfo`` flags.
 import pytest
 import torch
 from mmengine.optim import build_optim_wrapper
-from test_bevscope import CAMS, build, make_batch, tiny_model_cfg
+from test_bevscope import CAMS, make_batch, tiny_model_cfg
 
 from projects.bevscope.engine import CPUBF16OptimWrapper, cpu_bf16_support
 from projects.bevscope.models.geometry import pose_vec_to_mat
+from tiny import build
 
 CPUINFO = '''processor\t: 0
 vendor_id\t: AuthenticAMD

@@ -15,12 +15,13 @@ import torch
 import torch.nn.functional as F
 from mmdet3d.registry import DATASETS, MODELS
 from mmengine.dataset import pseudo_collate
-from test_bevscope import CAMS, TINY, build, make_batch, tiny_model_cfg
+from test_bevscope import CAMS, TINY, make_batch, tiny_model_cfg
 
 from projects.bevscope.models.geometry import (depth_to_disp, disp_to_depth,
                                                inverse, warp)
 from projects.bevscope.synthetic import load_dense_depth
 from projects.bevscope.utils import load_config
+from tiny import build
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = str(ROOT / 'configs' / 'bevscope_bevformer_synthetic.py')
