@@ -411,11 +411,13 @@ def test_smoke_training_on_synthetic_world(synthetic_infos):
     for part in ('backbone', 'img_neck', 'bev_encoder', 'depth_head',
                  'pose_net'):
         assert grad_norm(getattr(model, part)) > 0, part
-    # lr 1e-2 on one sample: the loss falls to 0.63-0.71 of its start in 8
-    # steps (measured; at lr 1e-3 only to 0.93, too near any limit)
-    optim = OptimWrapper(torch.optim.Adam(model.parameters(), lr=1e-2))
+    # lr 3e-3 on one sample: the loss falls steadily to 0.71-0.75 of its
+    # start in 16 steps (measured with the pose net's translation in
+    # metres; at lr 1e-2 the metre-scaled translations jump and the loss
+    # only reaches 0.78-0.84, unevenly)
+    optim = OptimWrapper(torch.optim.Adam(model.parameters(), lr=3e-3))
     optim.zero_grad()
-    logs = [model.train_step(data, optim)['loss'] for _ in range(8)]
+    logs = [model.train_step(data, optim)['loss'] for _ in range(16)]
     assert all(math.isfinite(v) for v in logs)
     assert min(logs[-2:]) < 0.85 * logs[0], logs
 
