@@ -304,8 +304,12 @@ def test_adaptive_weight_without_automask_and_invalid_warps():
     assert not maps['counted'][..., :8, :].any()
 
 
-def test_adaptive_zero_on_static_identical_regions():
-    """Eq. 7's 1 - S: nothing where the adjacent frame equals the target."""
+@pytest.mark.parametrize('weight', ['one_minus_ssim', 'ssim'])
+def test_adaptive_weight_on_static_identical_regions(weight):
+    """The left half of the adjacent frame equals the target (S = 1 there).
+    Eq. 7's ``1 - S`` leaves nothing of those pixels; the default ``S``
+    (the paper's aim) keeps their plain loss and weighs the changed right
+    half less."""
     torch.manual_seed(0)
     target = smooth_image(1, 32, 32, seed=0)
     left = torch.zeros(1, 1, 32, 32, dtype=torch.bool)
@@ -313,12 +317,22 @@ def test_adaptive_zero_on_static_identical_regions():
     raw = torch.where(left, target, smooth_image(1, 32, 32, seed=1))
     warped = (target + 0.1 * torch.randn(1, 3, 32, 32)).unsqueeze(1)
     _, ada = AdaptivePhotometricLoss(
-        automask=False, weight='one_minus_ssim')(
+        automask=False, weight=weight)(
             target, warped, identity=raw.unsqueeze(1), return_map=True)
     _, plain = PhotometricLoss(automask=False)(target, warped, return_map=True)
-    assert (ada['loss'][..., :15] == 0).all()
     assert (plain['loss'][..., :15] > 0).all()
-    assert (ada['loss'][..., 17:] > 0).all()
+    if weight == 'one_minus_ssim':
+        assert (ada['loss'][..., :15] == 0).all()
+        assert (ada['loss'][..., 17:] > 0).all()
+    else:
+        # SSIM of identical windows is 1 up to float32 rounding of its terms
+        assert torch.allclose(
+            ada['loss'][..., :15], plain['loss'][..., :15], rtol=1e-5)
+        assert (ada['loss'][..., 17:] < plain['loss'][..., 17:]).all()
+
+
+def test_default_weight_is_s():
+    assert AdaptivePhotometricLoss().weight == 'ssim'
 
 
 def test_adaptive_bad_arguments():
@@ -463,23 +477,3 @@ def test_error_on_the_valid_bands_equals_the_whole_image(automask):
     whole = PhotometricLoss().error(warped, target)['pe']
     torch.testing.assert_close(pe[valid], whole[valid], rtol=1e-12, atol=0)
     assert (pe[~valid.expand_as(pe)] != whole[~valid]).any()
-
-
-def test_default_weight_is_s_full_on_static_regions():
-    """The default ``weight='ssim'`` (the paper's aim): where the adjacent
-    frame equals the target (S = 1) the pixel keeps its plain loss; where
-    the frames differ it weighs less."""
-    assert AdaptivePhotometricLoss().weight == 'ssim'
-    torch.manual_seed(0)
-    target = smooth_image(1, 32, 32, seed=0)
-    left = torch.zeros(1, 1, 32, 32, dtype=torch.bool)
-    left[..., :16] = True
-    raw = torch.where(left, target, smooth_image(1, 32, 32, seed=1))
-    warped = (target + 0.1 * torch.randn(1, 3, 32, 32)).unsqueeze(1)
-    _, ada = AdaptivePhotometricLoss(automask=False)(
-        target, warped, identity=raw.unsqueeze(1), return_map=True)
-    _, plain = PhotometricLoss(automask=False)(target, warped, return_map=True)
-    # SSIM of identical windows is 1 up to float32 rounding of its terms
-    assert torch.allclose(
-        ada['loss'][..., :15], plain['loss'][..., :15], rtol=1e-5)
-    assert (ada['loss'][..., 17:] < plain['loss'][..., 17:]).all()
