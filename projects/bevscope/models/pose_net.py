@@ -1,8 +1,10 @@
 """Monodepth2-style pose network for surround cameras (paper Eq. 1, G).
 
 A ResNet encoder reads the 6-channel concatenation of a camera's target and
-source image, a small convolutional decoder regresses axis-angle and
-translation (scaled by 0.01 as in Monodepth2). Three modes:
+source image, a small convolutional decoder regresses axis-angle (scaled
+by 0.01 as in Monodepth2) and translation (scaled by ``translation_scale``:
+Monodepth2's 0.01 by default, metres, 1.0, in the BEVScope configs). Three
+modes:
 
 * ``per_camera``: one motion per camera, trained with PoseConsistencyLoss.
 * ``joint`` (SurroundDepth): the encoder features are averaged over the
@@ -41,8 +43,8 @@ def rig_average(cam_motion: Tensor, cam2ego: Tensor) -> Tensor:
 
     ``P_i^ego = E_i P_i E_i^-1`` per camera, the mean ``T`` of their
     axis-angle vectors and translations (the motions between adjacent
-    frames are small rotations, where the mean of the vectors is the
-    rotation average to second order), and each camera's
+    frames are small rotations, where the mean of the vectors agrees with
+    the rotation average to first order in the angles), and each camera's
     ``E_i^-1 T E_i``. Motions that already agree come back unchanged.
 
     Args:
