@@ -29,9 +29,9 @@ then reports
   held after building model and batch; on CUDA ``max_memory_allocated``.
 
 * ``train_amp`` (``--amp``): the same step under mixed precision (bf16
-  autocast with ``CPUBF16OptimWrapper`` on the CPU, mmengine's float16
-  ``AmpOptimWrapper`` on CUDA), timed in rounds interleaved with the
-  float32 step in the same process (each round runs both, the order
+  autocast with ``CPUBF16OptimWrapper`` on the CPU, the float16
+  ``BEVScopeAmpOptimWrapper`` of ``train.py --amp`` on CUDA), timed in
+  rounds interleaved with the float32 step in the same process (each round runs both, the order
   alternating), so that a machine's drift hits both alike; the report
   gives float32 / amp per run. On a CPU without native bf16 the step is
   emulated (``cpu_bf16_support``); it is measured anyway, and said so.
@@ -381,7 +381,7 @@ def worker(args: argparse.Namespace) -> Dict[str, float]:
             model,
             dict(
                 cfg.optim_wrapper,
-                type='AmpOptimWrapper'
+                type='BEVScopeAmpOptimWrapper'
                 if device == 'cuda' else 'CPUBF16OptimWrapper'))
 
         def train_step_amp():
@@ -434,7 +434,7 @@ def worker(args: argparse.Namespace) -> Dict[str, float]:
             from projects.bevscope.engine import cpu_bf16_support
             result['amp'] = 'bf16: ' + cpu_bf16_support()[1]
         else:
-            result['amp'] = 'float16 (AmpOptimWrapper)'
+            result['amp'] = 'float16 (BEVScopeAmpOptimWrapper)'
     else:
         result['train'] = timed(train_step, args.iters, device, args.clock)
     if device == 'cuda':
