@@ -33,8 +33,9 @@ then reports
   ``BEVScopeAmpOptimWrapper`` of ``train.py --amp`` on CUDA), timed in
   rounds interleaved with the float32 step in the same process (each
   round runs both, the order alternating), so that a machine's drift
-  hits both alike; the report gives float32 / amp per run. On a CPU without native bf16 the step is
-  emulated (``cpu_bf16_support``); it is measured anyway, and said so.
+  hits both alike; the report gives float32 / amp per run. On a CPU
+  without native bf16 the step is emulated (``cpu_bf16_support``); it is
+  measured anyway, and said so.
 
 ``--profile N`` adds, per run, the torch profiler's table of the N operators
 with the most self time in one inference and one training step.
