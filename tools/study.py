@@ -159,7 +159,8 @@ def load_study(path: str,
         study's and ``cfg_options``), ``extra_options`` (``cfg_options``),
         ``work_dir_option`` (``work_dir``),
         ``subsets``, ``metrics``, ``claims``, ``eval_every`` and ``specs``,
-        one dict per run and seed: ``run``, ``seed``, ``config``,
+        one dict per run and seed, seed-major (every run's first seed, then
+        every run's second, ...): ``run``, ``seed``, ``config``,
         ``cfg_options`` (all overrides, seed included), ``init``,
         ``eval_every`` (where the study sets it), ``work_dir``, ``result``.
 
@@ -231,6 +232,9 @@ def load_study(path: str,
     if eval_every is not None:
         for spec in specs:
             spec['eval_every'] = eval_every
+    # Seed-major: every run's first seed, then every run's second, ...: a
+    # study stopped half-way (or still running) already holds complete pairs.
+    specs.sort(key=lambda spec: seeds.index(spec['seed']))
     claims = list(cfg.get('claims', []))
     names = [run['name'] for run in runs]
     for i, claim in enumerate(claims):

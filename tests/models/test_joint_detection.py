@@ -188,6 +188,50 @@ def test_grid_disagreement_is_a_build_error(det_cfg, part, key, value):
         MODELS.build(tiny_model_cfg(head))
 
 
+def det_neck(stride, channels=8):
+    """mmdet3d's SECONDFPN upsampling the BEV ``stride`` times."""
+    return dict(
+        type='SECONDFPN',
+        in_channels=[channels],
+        out_channels=[channels],
+        upsample_strides=[stride])
+
+
+def test_det_neck_gives_the_head_a_finer_grid(det_cfg):
+    """Stride 2: the head's cells halve, over the same range, and a box
+    centre lands in the fine cell that holds it."""
+    model = tiny.build(
+        tiny_model_cfg(tiny_det_head(det_cfg), det_neck=det_neck(2)))
+    head = model.det_head
+    fine = (BEV_SHAPE[0] * 2, BEV_SHAPE[1] * 2)
+    cell_x = (PC_RANGE[3] - PC_RANGE[0]) / fine[1]
+    cell_y = (PC_RANGE[4] - PC_RANGE[1]) / fine[0]
+    assert head.train_cfg['grid_size'][:2] == [fine[1], fine[0]]
+    assert head.train_cfg['voxel_size'][:2] == pytest.approx([cell_x, cell_y])
+    assert head.bbox_coder.voxel_size == pytest.approx([cell_x, cell_y])
+    assert head.train_cfg['point_cloud_range'] == PC_RANGE
+    feats = model._det_feats(torch.zeros(2, 8, *BEV_SHAPE))
+    assert head(feats)[0][0]['heatmap'].shape[-2:] == fine
+    from mmdet3d.structures import LiDARInstance3DBoxes
+    gt = InstanceData(
+        bboxes_3d=LiDARInstance3DBoxes(
+            torch.tensor([[30.0, -20.0, 0.0, 4.0, 2.0, 1.5, 0.3, 0., 0.]]),
+            box_dim=9),
+        labels_3d=torch.tensor([0]))
+    hm = head.get_targets([gt])[0][0][0, 0]
+    row, col = divmod(int(hm.flatten().argmax()), fine[1])
+    assert (row, col) == (int((-20.0 - PC_RANGE[1]) / cell_y),
+                          int((30.0 - PC_RANGE[0]) / cell_x))
+    assert 'det_neck.deblocks.0.0.weight' in model.state_dict()
+
+
+def test_det_neck_that_does_not_subdivide_is_a_build_error(det_cfg):
+    neck = det_neck(2)
+    neck.update(upsample_strides=[0.5])  # a strided conv: 20x18
+    with pytest.raises(ValueError, match='det_neck turns the 40x36 BEV'):
+        MODELS.build(tiny_model_cfg(tiny_det_head(det_cfg), det_neck=neck))
+
+
 def test_in_channels_disagreement_is_a_build_error(det_cfg):
     with pytest.raises(ValueError, match='in_channels=16'):
         MODELS.build(tiny_model_cfg(tiny_det_head(det_cfg, in_channels=16)))
@@ -337,11 +381,16 @@ def oracle_outputs(head, gts):
     return tuple(outs)
 
 
+@pytest.mark.parametrize('stride', [None, 2])
 def test_gt_boxes_through_prediction_path_give_ap_one(det_cfg,
-                                                      synthetic_infos):
-    """The glue loses nothing: predict -> NuScenesMetric gives AP 1."""
+                                                      synthetic_infos,
+                                                      stride):
+    """The glue loses nothing: predict -> NuScenesMetric gives AP 1, on
+    the BEV's grid and on a det_neck's twice finer one."""
     dataset = det_dataset(det_cfg, synthetic_infos, 'val')
-    model = tiny.build(tiny_model_cfg(tiny_det_head(det_cfg))).eval()
+    neck = None if stride is None else det_neck(stride)
+    model = tiny.build(
+        tiny_model_cfg(tiny_det_head(det_cfg), det_neck=neck)).eval()
     head = model.det_head
     metric = METRICS.build(
         dict(

@@ -26,7 +26,8 @@ from torch import Tensor, nn
 
 from ..datasets import SurroundDepthDataset, is_swap_frame
 from .bev_encoders.base import BaseBEVEncoder, eval_mode
-from .dense_heads import check_det_classes, det_loss_terms, fit_det_head
+from .dense_heads import (check_det_classes, det_loss_terms, det_neck_grid,
+                          fit_det_head)
 from .geometry import (depth_to_disp, disp_to_depth, inverse, no_autocast,
                        warp_sources)
 from .losses import AdaptivePhotometricLoss, PhotometricLoss
@@ -178,6 +179,12 @@ class BEVScope(Base3DDetector):
             ``pc_range``) are filled in from the encoder, and given ones
             must agree with it (see ``dense_heads/bev_det.py``).
             Defaults to None (depth only: nothing changes).
+        det_neck (dict, optional): A neck between the BEV and ``det_head``
+            that takes ``[bev]`` and returns one map, e.g. mmdet3d's
+            ``SECONDFPN`` with ``upsample_strides=[s]`` for a heatmap
+            ``s`` times finer than the BEV (the head's grid and
+            ``in_channels`` are then the neck's output's, over the same
+            ``pc_range``). Defaults to None (the head reads the BEV).
         det_loss_weight (float): Factor of every ``loss_det_*`` term.
             Defaults to 1.0.
         motion_source (str): Where the temporal sources' motions come from:
@@ -220,6 +227,7 @@ class BEVScope(Base3DDetector):
                  init_depth: Optional[float] = None,
                  focal_scale: Optional[float] = None,
                  det_head: OptConfigType = None,
+                 det_neck: OptConfigType = None,
                  det_loss_weight: float = 1.0,
                  motion_source: str = 'pose_net',
                  train_depth: bool = True,
@@ -308,7 +316,7 @@ class BEVScope(Base3DDetector):
         self.pose_loss = None if pose_loss is None else MODELS.build(pose_loss)
         self.depth_cons_loss = None if depth_cons_loss is None else \
             MODELS.build(depth_cons_loss)
-        self._build_det_head(det_head, det_loss_weight, train_depth)
+        self._build_det_head(det_head, det_neck, det_loss_weight, train_depth)
         if not train_depth:
             self.depth_head.requires_grad_(False)
             self.pose_net.requires_grad_(False)
@@ -1109,10 +1117,11 @@ class BEVScope(Base3DDetector):
     # ------------------------------------------------------------------
     # joint detection
     # ------------------------------------------------------------------
-    def _build_det_head(self, det_head: OptConfigType, weight: float,
+    def _build_det_head(self, det_head: OptConfigType,
+                        det_neck: OptConfigType, weight: float,
                         train_depth: bool) -> None:
-        """Build the detection head on the encoder's BEV grid."""
-        self.det_head = None
+        """Build the detection head (and neck) on the encoder's BEV grid."""
+        self.det_head = self.det_neck = None
         self.det_loss_weight = weight
         self.train_depth = train_depth
         if det_head is None:
@@ -1125,9 +1134,16 @@ class BEVScope(Base3DDetector):
                              'needs a bev_encoder')
         check_det_classes(det_head, SurroundDepthDataset.METAINFO['classes'])
         enc = self.bev_encoder
+        channels, grid = enc.out_channels, enc.bev_shape
+        if det_neck is not None:
+            self.det_neck = MODELS.build(det_neck)
+            channels, grid = det_neck_grid(self.det_neck, channels, grid)
         self.det_head = MODELS.build(
-            fit_det_head(det_head, enc.out_channels, enc.bev_shape,
-                         enc.pc_range))
+            fit_det_head(det_head, channels, grid, enc.pc_range))
+
+    def _det_feats(self, bev: Tensor) -> List[Tensor]:
+        """The detection head's input: ``[bev]`` or the neck's output."""
+        return [bev] if self.det_neck is None else list(self.det_neck([bev]))
 
     def init_weights(self) -> None:
         """Initialise; give the detection heatmaps their focal-loss prior.
@@ -1173,15 +1189,17 @@ class BEVScope(Base3DDetector):
                     f'gt_instances_3d boxes for the det_head; put '
                     f'LoadAnnotations3D in the train pipeline')
         return det_loss_terms(
-            self.det_head.loss([bev], data_samples), self.det_loss_weight)
+            self.det_head.loss(self._det_feats(bev), data_samples),
+            self.det_loss_weight)
 
     def _predict_det(self, bev: Tensor, data_samples: SampleList) -> None:
         """Set ``pred_instances_3d`` and ``pred_instances`` of each sample."""
         for ds in data_samples:
             if 'box_type_3d' not in ds.metainfo:
                 ds.set_metainfo(dict(box_type_3d=LiDARInstance3DBoxes))
-        self.add_pred_to_datasample(data_samples,
-                                    self.det_head.predict([bev], data_samples))
+        self.add_pred_to_datasample(
+            data_samples,
+            self.det_head.predict(self._det_feats(bev), data_samples))
 
     # ------------------------------------------------------------------
     # checkpoints

@@ -10,6 +10,9 @@ Joint detection (docs/design.md "BEV encoders") reuses mmdet3d's ``CenterHead``
   BEV shape, ``voxel_size * out_size_factor`` its cell and
   ``point_cloud_range`` its extent. Values a config leaves out are filled
   in; values it gives must agree, or it is an error at build time.
+- :func:`det_neck_grid`: a neck between BEV and head (e.g. ``SECONDFPN``
+  upsampling the BEV) gives the head its grid: the same ``pc_range`` in
+  finer cells.
 - :func:`check_det_classes`: the tasks' class names must be distinct
   classes of the dataset.
 - :func:`det_loss_terms`: the head's ``task{i}.loss_x`` terms become
@@ -17,9 +20,10 @@ Joint detection (docs/design.md "BEV encoders") reuses mmdet3d's ``CenterHead``
 """
 import copy
 import math
-from typing import Dict, List, Sequence
+from typing import Dict, List, Sequence, Tuple
 
-from torch import Tensor
+import torch
+from torch import Tensor, nn
 
 # Keys of each CenterHead sub-config that describe the grid. ``xy`` compares
 # the (x, y) entries only (the BEV has no height axis).
@@ -158,6 +162,46 @@ def fit_det_head(cfg: dict, in_channels: int, bev_shape: Sequence[int],
     return cfg
 
 
+def det_neck_grid(neck: nn.Module, channels: int,
+                  bev_shape: Sequence[int]) -> Tuple[int, Tuple[int, int]]:
+    """Channels and grid a detection neck makes of the BEV.
+
+    One forward pass of a zero BEV (eval mode, no gradient) reads the
+    output's shape. The output must cover the BEV's extent in cells ``s``
+    times finer on both axes (``s`` a positive integer: a deconvolution of
+    stride ``s``, or 1), so that its cells subdivide the BEV's.
+
+    Args:
+        neck (nn.Module): Takes ``[bev]``, returns a list of one map.
+        channels (int): Channels of the BEV.
+        bev_shape (Sequence[int]): ``(Hb, Wb)``.
+
+    Returns:
+        tuple: ``(channels, (H, W))`` of the neck's output.
+
+    Raises:
+        ValueError: The neck returns other than one map, or one whose
+            grid is not the BEV's times one integer.
+    """
+    bev_h, bev_w = bev_shape
+    training = neck.training
+    neck.eval()
+    with torch.no_grad():
+        out = neck([torch.zeros(1, channels, bev_h, bev_w)])
+    neck.train(training)
+    if not isinstance(out, (list, tuple)) or len(out) != 1:
+        raise ValueError(f'BEVScope: det_neck must return a list of one map '
+                         f'for the det_head, got {type(out).__name__} of '
+                         f'{len(out) if isinstance(out, (list, tuple)) else 1}')
+    out_h, out_w = out[0].shape[-2:]
+    stride = out_h // bev_h
+    if stride < 1 or (out_h, out_w) != (bev_h * stride, bev_w * stride):
+        raise ValueError(f'BEVScope: det_neck turns the {bev_h}x{bev_w} BEV '
+                         f'into {out_h}x{out_w}, not the BEV times one '
+                         f'integer factor on both axes')
+    return out[0].shape[1], (out_h, out_w)
+
+
 def det_class_names(cfg: dict) -> List[str]:
     """Class names of a CenterHead config, flattened over its tasks."""
     return [
@@ -214,6 +258,7 @@ def det_loss_terms(losses: Dict[str, Tensor],
 
 
 __all__ = [
-    'bev_grid', 'fit_det_head', 'det_class_names', 'check_det_classes',
+    'bev_grid', 'fit_det_head', 'det_neck_grid', 'det_class_names',
+    'check_det_classes',
     'det_loss_terms'
 ]
