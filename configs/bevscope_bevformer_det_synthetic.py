@@ -1,16 +1,22 @@
 # Joint depth and detection on the synthetic world: the make-demo config
 # (bevscope_bevformer_synthetic.py, 20x20 BEV of 5.12 m cells) with
-# CenterHead on its BEV, wired as bevscope_bevformer_det.py. The bbox coder
-# keeps at most one candidate per BEV cell (max_num <= 20 * 20).
+# CenterHead, wired as bevscope_bevformer_det.py, on a heatmap twice finer
+# than the BEV: mmdet3d's SECONDFPN (a stride-2 deconvolution) makes the
+# BEV 40x40 cells of 2.56 m (docs/detection.md: on the 20x20 BEV itself the
+# head learns slower and boxes of one task share cells).
 #   python tools/train.py configs/bevscope_bevformer_det_synthetic.py
 _base_ = [
     './bevscope_bevformer_synthetic.py', './_base_/det_heads/centerhead.py'
 ]
 
+det_upsample = 2
 model = dict(
-    det_head=dict(
-        _base_.det_head,
-        bbox_coder=dict(_base_.det_head.bbox_coder, max_num=400)))
+    det_neck=dict(
+        type='SECONDFPN',
+        in_channels=[_base_.embed_dims],
+        out_channels=[_base_.embed_dims],
+        upsample_strides=[det_upsample]),
+    det_head=_base_.det_head)
 train_pipeline = _base_.train_pipeline[:-1] + _base_.det_train_transforms + [
     dict(
         type='ObjectRangeFilter',

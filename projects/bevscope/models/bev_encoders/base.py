@@ -18,9 +18,11 @@ from mmdet3d.utils import OptMultiConfig
 from mmengine.model import BaseModule, initialize
 from torch import Tensor, nn
 
-#: ``init_cfg`` types that load a released detection checkpoint
-#: (``official_checkpoints.py``); they run after every other initialisation.
-CHECKPOINT_INITS = ('BEVFormerCheckpoint', 'BEVDetCheckpoint')
+#: ``init_cfg`` types that load weights: a released detection checkpoint
+#: (``official_checkpoints.py``) or mmengine's ``Pretrained`` (e.g. the
+#: encoder of a BEVScope detection checkpoint, ``prefix='bev_encoder.'``);
+#: they run after every other initialisation, which would overwrite them.
+CHECKPOINT_INITS = ('BEVFormerCheckpoint', 'BEVDetCheckpoint', 'Pretrained')
 
 
 def check_pc_range(name: str, pc_range: Sequence[float]) -> List[float]:
@@ -112,8 +114,10 @@ class BaseBEVEncoder(BaseModule, metaclass=ABCMeta):
         mmengine applies an ``init_cfg`` before the children's own
         initialisation (only its ``Pretrained`` type after), which would
         overwrite what a ``BEVFormerCheckpoint`` / ``BEVDetCheckpoint``
-        loaded; they are taken out, :meth:`init_own_weights` runs, then
-        they load.
+        loaded, and an encoder's own draws in :meth:`init_own_weights`
+        (BEVFormer's level and camera embeddings, its attentions) would
+        overwrite a ``Pretrained`` too; they are taken out,
+        :meth:`init_own_weights` runs, then they load.
         """
         given = self.init_cfg
         cfgs = [given] if isinstance(given, dict) else list(given or [])

@@ -1,0 +1,30 @@
+# The detection recipe on the synthetic world: detection alone
+# (bevscope_bevformer_det-only_synthetic.py, CenterHead on the 40x40
+# upsampled BEV) for 70 epochs (2940 steps of one sample on the default
+# world), learning rate 1e-3 after a 1-epoch warm-up, cosine decay to 1e-5;
+# a validation (depth of the untrained decoder and NuScenesMetric) every 10
+# epochs. Its checkpoint is also the detection-pretrained BEV encoder of
+# bevscope_bevformer_synthetic_long_det-pretrained.py.
+#   python tools/train.py configs/bevscope_bevformer_det-only_synthetic_long.py
+_base_ = ['./bevscope_bevformer_det-only_synthetic.py']
+
+det_max_epochs = 70
+optim_wrapper = dict(optimizer=dict(lr=1e-3))
+param_scheduler = [
+    dict(
+        type='LinearLR',
+        start_factor=0.1,
+        by_epoch=True,
+        begin=0,
+        end=1,
+        convert_to_iter_based=True),
+    dict(
+        type='CosineAnnealingLR',
+        by_epoch=True,
+        begin=1,
+        end=det_max_epochs,
+        eta_min=1e-5,
+        convert_to_iter_based=True)
+]
+train_cfg = dict(max_epochs=det_max_epochs, val_interval=10)
+default_hooks = dict(checkpoint=dict(interval=10, max_keep_ckpts=2))
