@@ -95,6 +95,28 @@ def test_mosaic_puts_each_camera_in_its_place():
         surround_mosaic(images[:5], depths[:5], CAMS, (2.0, 80.0))
 
 
+def test_mosaic_true_depth_block_under_the_prediction():
+    n, h, w = len(CAMS), 24, 40
+    images = np.zeros((n, h, w, 3), np.uint8)
+    depths = np.full((n, h, w), 5.0, np.float32)
+    gt = np.zeros((n, h, w), np.float32)
+    for i in range(n):
+        gt[i, h // 2:] = 3.0 + 10 * i  # upper half: no depth (sky)
+    plain = surround_mosaic(images, depths, CAMS, (2.0, 80.0))
+    mosaic = surround_mosaic(images, depths, CAMS, (2.0, 80.0), gt_depths=gt)
+    assert mosaic.shape == (plain.shape[0] + 2 * h, ) + plain.shape[1:]
+    assert (mosaic[:4 * h, :3 * w] == plain[:, :3 * w]).all()
+    for r, row in enumerate(NUSCENES_LAYOUT):
+        for c, cam in enumerate(row):
+            i = CAMS.index(cam)
+            y, x = (4 + r) * h + h - 1, c * w + w - 1
+            expect = colourise_depth(gt[i, -1:, -1:], (2.0, 80.0))[0, 0]
+            assert (mosaic[y, x] == expect).all(), cam
+            assert (mosaic[(4 + r) * h + h // 2 - 1, x] == 0).all(), cam
+    with pytest.raises(ValueError, match='gt_depths must be'):
+        surround_mosaic(images, depths, CAMS, (2.0, 80.0), gt_depths=gt[:5])
+
+
 def test_error_mosaic_colours_points_by_error():
     n, h, w = len(CAMS), 60, 80
     images = np.full((n, h, w, 3), 200, np.uint8)

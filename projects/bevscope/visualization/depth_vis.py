@@ -328,13 +328,17 @@ def surround_mosaic(images: np.ndarray,
                     cam_names: Sequence[str],
                     depth_range: Sequence[float],
                     cmap: str = 'magma',
-                    title: str = '') -> np.ndarray:
+                    title: str = '',
+                    gt_depths: Optional[np.ndarray] = None) -> np.ndarray:
     """The cameras in the nuScenes layout above their depth maps.
 
     Six nuScenes cameras give a 2x3 image block (front-left, front,
     front-right / back-left, back, back-right) over the 2x3 depth block in
     the same order, each tile labelled with its camera, and the depth
-    colour bar (metres) at the right of the depth block.
+    colour bar (metres) at the right of the depth block. With
+    ``gt_depths`` a third block under the prediction shows the true depth
+    in the same colour scale (black where there is none), each tile
+    labelled "true".
 
     Args:
         images (np.ndarray): (N, H, W, 3) uint8 RGB.
@@ -343,9 +347,12 @@ def surround_mosaic(images: np.ndarray,
         depth_range (Sequence[float]): ``(near, far)`` of the colour map.
         cmap (str): Matplotlib colour map. Defaults to 'magma'.
         title (str): A line written above the mosaic. Defaults to ''.
+        gt_depths (np.ndarray, optional): (N, H, W) true depth in metres,
+            <= 0 where there is none. Defaults to None (no third block).
 
     Returns:
-        np.ndarray: (2 * rows * H [+ title], cols * W + W_bar, 3) uint8.
+        np.ndarray: (2 or 3 blocks of rows * H [+ title], cols * W + W_bar,
+        3) uint8.
     """
     images = np.asarray(images)
     depths = np.asarray(depths)
@@ -358,6 +365,15 @@ def surround_mosaic(images: np.ndarray,
     top = tile(_labelled(images, names), grid)
     bottom = tile([colourise_depth(d, depth_range, cmap) for d in depths],
                   grid)
+    if gt_depths is not None:
+        gt_depths = np.asarray(gt_depths)
+        if gt_depths.shape != depths.shape:
+            raise ValueError(f'gt_depths must be (N, H, W) = {depths.shape}, '
+                             f'got {gt_depths.shape}')
+        true = tile(
+            _labelled([colourise_depth(d, depth_range, cmap)
+                       for d in gt_depths], ['true'] * len(names)), grid)
+        bottom = np.concatenate([bottom, true], 0)
     bar = depth_bar(bottom.shape[0], depth_range, cmap)
     top = np.concatenate(
         [top, np.zeros((top.shape[0], ) + bar.shape[1:], np.uint8)], 1)

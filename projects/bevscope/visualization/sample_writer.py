@@ -115,13 +115,15 @@ class SampleWriter:
                                               meta['ori_shape']).numpy()
                 files[f'depth_{cam}.png'] = depth_panel(
                     panel, self.depth_range, self.cmap)
+            dense = getattr(sample, 'gt_dense_depth', None)
             mosaic = surround_mosaic(
                 images,
                 depth_np,
                 cams,
                 self.depth_range,
                 self.cmap,
-                title=title)
+                title=title,
+                gt_depths=None if dense is None else np.asarray(dense))
             files['mosaic.png'] = mosaic
             ref = np.linalg.inv(
                 np.asarray(meta['lidar_ego2global'], np.float64))
