@@ -20,6 +20,8 @@ import numpy as np
 from ..utils.fileio import atomic_path
 
 Curve = Tuple[np.ndarray, np.ndarray]  # (training iterations, values)
+#: Prefix of BEVDiagnosticsHook's training-time readings.
+DIAGNOSTICS = 'bev/'
 
 
 def read_val_records(work_dir: str,
@@ -52,7 +54,11 @@ def read_val_records(work_dir: str,
                     row = json.loads(line)
                 except json.JSONDecodeError as err:
                     raise ValueError(f'{path}:{number}: not JSON ({err})')
-                if 'iter' not in row and 'step' in row:  # a validation
+                # a validation: no 'iter'; BEVDiagnosticsHook rows of runs
+                # before it logged 'iter' hold only its bev/ readings
+                if 'iter' not in row and 'step' in row and any(
+                        not k.startswith(DIAGNOSTICS) for k in row
+                        if k != 'step'):
                     rows.append(row)
     by_iter: Dict[int, dict] = {}
     for row in rows:

@@ -18,6 +18,7 @@ from projects.bevscope.engine.hooks import (BEVDiagnosticsHook, GradientProbe,
                                             bev_attention_shares, grad_rms)
 from projects.bevscope.models.scope_head import FusionLayer
 from projects.bevscope.utils import load_config
+from projects.bevscope.visualization.curves import read_val_records
 import tiny
 
 init_default_scope('mmdet3d')
@@ -185,6 +186,15 @@ def test_training_logs_the_readings_to_scalars_json(synthetic_infos, tmp_path):
     readings = [x for x in lines if 'bev/grad_ratio' in x]
     assert [x['step'] for x in readings] == [2]  # iteration 2 of 3
     got = readings[0]
+    # a training-time row: the learning-curve reader finds no validation
+    assert got['iter'] == 2
+    assert read_val_records(str(tmp_path)) == []
+    old = dict(got)
+    del old['iter']  # as the hook wrote it before: still not a validation
+    path = next(tmp_path.rglob('scalars.json'))
+    with open(path, 'a') as f:
+        f.write(json.dumps(old) + '\n')
+    assert read_val_records(str(tmp_path)) == []
     assert got['bev/grad_rms_bev_encoder'] > 0
     assert got['bev/grad_ratio'] == pytest.approx(
         got['bev/grad_rms_bev_encoder'] / got['bev/grad_rms_backbone'])

@@ -201,7 +201,10 @@ class BEVDiagnosticsHook(Hook):
         values = {PREFIX + k: v for k, v in values.items()}
         for name, value in values.items():
             runner.message_hub.update_scalar(name, value)
-        runner.visualizer.add_scalars(values, step=runner.iter + 1)
+        # 'iter' marks a training-time row (as LoggerHook's), so that the
+        # curve readers do not take it for a validation
+        runner.visualizer.add_scalars(
+            dict(values, iter=runner.iter + 1), step=runner.iter + 1)
         runner.logger.info(
             'BEV diagnostics (iter %d): %s', runner.iter + 1,
             '  '.join(f'{k}: {v:.4g}' for k, v in values.items()))
