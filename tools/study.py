@@ -63,7 +63,6 @@ import shlex
 import statistics
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -76,6 +75,8 @@ if ROOT not in sys.path:  # so that custom_imports finds projects.bevscope
 # isort: off
 import projects.bevscope  # noqa: E402,F401 (first: its warning filters)
 from mmengine.config import Config, DictAction  # noqa: E402
+
+from projects.bevscope.utils.fileio import atomic_open  # noqa: E402
 # isort: on
 
 #: Metric names that improve downwards; the others (a1, a2, a3) upwards.
@@ -316,20 +317,11 @@ def _dump_atomic(obj: Any, path: str) -> None:
 
 
 def _write_atomic(text: str, path: str) -> None:
-    """Write text to a temporary file beside ``path``, then rename."""
+    """Write text to a temporary file beside ``path``, then rename
+    (:func:`projects.bevscope.utils.fileio.atomic_open`)."""
     os.makedirs(osp.dirname(osp.abspath(path)), exist_ok=True)
-    fd, tmp = tempfile.mkstemp(
-        dir=osp.dirname(osp.abspath(path)), suffix='.tmp')
-    try:
-        with os.fdopen(fd, 'w') as f:
-            f.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's file is private (0600)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    with atomic_open(path, 'w') as f:
+        f.write(text)
 
 
 # ----------------------------------------------------------------------
