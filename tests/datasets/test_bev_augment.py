@@ -81,3 +81,17 @@ def test_range_and_swap_partner_are_refused():
     sample['swap_lidar2img'] = sample['lidar2img']
     with pytest.raises(ValueError, match='swap_bev partner'):
         SurroundBEVRotate()(sample)
+
+
+def test_detection_recipe_turns_after_loading_and_before_filtering():
+    from projects.bevscope.utils import load_config
+    cfg = load_config('configs/bevscope_bevformer_det-only_synthetic_long.py')
+    types = [t['type'] for t in cfg.train_dataloader.dataset.pipeline]
+    turn = types.index('SurroundBEVRotate')
+    assert types.index('LoadSurroundFrames') < turn
+    assert types.index('SurroundResizeCrop') < turn
+    assert types.index('LoadAnnotations3D') < turn
+    assert turn < types.index('ObjectRangeFilter') < types.index(
+        'PackSurroundInputs')
+    test = [t['type'] for t in cfg.test_dataloader.dataset.pipeline]
+    assert 'SurroundBEVRotate' not in test
