@@ -84,8 +84,12 @@ def test_range_and_swap_partner_are_refused():
 
 
 def test_detection_recipe_turns_after_loading_and_before_filtering():
+    from pathlib import Path
+
     from projects.bevscope.utils import load_config
-    cfg = load_config('configs/bevscope_bevformer_det-only_synthetic_long.py')
+    cfg = load_config(
+        str(Path(__file__).resolve().parents[2] / 'configs' /
+            'bevscope_bevformer_det-only_synthetic_long.py'))
     types = [t['type'] for t in cfg.train_dataloader.dataset.pipeline]
     turn = types.index('SurroundBEVRotate')
     assert types.index('LoadSurroundFrames') < turn
