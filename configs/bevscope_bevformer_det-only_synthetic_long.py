@@ -12,9 +12,8 @@
 _base_ = ['./bevscope_bevformer_det-only_synthetic.py']
 
 # before ObjectRangeFilter and PackSurroundInputs (the last two)
-train_pipeline = _base_.train_pipeline[:-2] + [
-    dict(type='SurroundBEVRotate')
-] + _base_.train_pipeline[-2:]
+train_pipeline = _base_.train_pipeline[:-2] + [dict(type='SurroundBEVRotate')
+                                               ] + _base_.train_pipeline[-2:]
 train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
 
 det_max_epochs = 70

@@ -2,7 +2,8 @@
 # synthetic.py) on the first 4 training samples, evaluated on the same 4
 # (SubsetNuScenesMetric: the devkit's mAP on exactly those samples), 300
 # steps at a constant learning rate after a warm-up (docs/detection.md).
-#   python tools/train.py configs/bevscope_bevformer_det-only_synthetic_overfit.py
+#   python tools/train.py \
+#       configs/bevscope_bevformer_det-only_synthetic_overfit.py
 _base_ = ['./bevscope_bevformer_det-only_synthetic.py']
 
 num_samples = 4

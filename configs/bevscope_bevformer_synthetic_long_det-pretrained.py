@@ -6,7 +6,8 @@
 # fine-tuned; depth head and pose net start from scratch. Train the
 # detector first, or point det_checkpoint at yours:
 #   python tools/train.py configs/bevscope_bevformer_det-only_synthetic_long.py
-#   python tools/train.py configs/bevscope_bevformer_synthetic_long_det-pretrained.py
+#   python tools/train.py \
+#       configs/bevscope_bevformer_synthetic_long_det-pretrained.py
 _base_ = ['./bevscope_bevformer_synthetic_long.py']
 
 det_checkpoint = \
@@ -14,6 +15,7 @@ det_checkpoint = \
 pretrained = dict(type='Pretrained', checkpoint=det_checkpoint)
 model = dict(
     # the synthetic backbone's init_cfg is None (no ImageNet weights here)
-    backbone=dict(init_cfg=dict(pretrained, _delete_=True, prefix='backbone.')),
+    backbone=dict(
+        init_cfg=dict(pretrained, _delete_=True, prefix='backbone.')),
     img_neck=dict(init_cfg=dict(pretrained, prefix='img_neck.')),
     bev_encoder=dict(init_cfg=dict(pretrained, prefix='bev_encoder.')))

@@ -12,7 +12,9 @@ runs = [
     dict(
         name='camera-only',
         config='configs/bevscope_camera-only_synthetic_long.py'),
-    dict(name='BEVFormer', config='configs/bevscope_bevformer_synthetic_long.py'),
+    dict(
+        name='BEVFormer',
+        config='configs/bevscope_bevformer_synthetic_long.py'),
     dict(
         name='BEVFormer + rays',
         config='configs/bevscope_bevformer_synthetic_bev-rays_long.py'),

@@ -51,12 +51,14 @@ def test_turn_keeps_every_projection_and_ego_position(seed):
     assert -math.pi <= angle <= math.pi and abs(angle) > 1e-3
     new = after['gt_bboxes_3d']
     turn = z_turn(angle)
-    for old_pts, new_pts in (
-        (centres, new.gravity_center.numpy()),
-        (corners, new.corners.numpy().reshape(-1, 3)),
-        (tips, np.concatenate([
-            new.gravity_center.numpy()[:, :2] + new.tensor[:, 7:9].numpy(),
-            new.gravity_center.numpy()[:, 2:]], 1))):
+    for old_pts, new_pts in ((centres, new.gravity_center.numpy()),
+                             (corners, new.corners.numpy().reshape(-1, 3)),
+                             (tips,
+                              np.concatenate([
+                                  new.gravity_center.numpy()[:, :2] +
+                                  new.tensor[:, 7:9].numpy(),
+                                  new.gravity_center.numpy()[:, 2:]
+                              ], 1))):
         # the new coordinates are the old ones turned ...
         np.testing.assert_allclose(
             new_pts, (_homogeneous(old_pts) @ turn.T)[:, :3], atol=1e-4)
@@ -88,7 +90,8 @@ def test_detection_recipe_turns_after_loading_and_before_filtering():
 
     from projects.bevscope.utils import load_config
     cfg = load_config(
-        str(Path(__file__).resolve().parents[2] / 'configs' /
+        str(
+            Path(__file__).resolve().parents[2] / 'configs' /
             'bevscope_bevformer_det-only_synthetic_long.py'))
     types = [t['type'] for t in cfg.train_dataloader.dataset.pipeline]
     turn = types.index('SurroundBEVRotate')

@@ -40,8 +40,7 @@ def _summary(evaluation):
     return metrics.serialize()
 
 
-def test_training_samples_subset_scores_its_ground_truth_one(
-        nusc, tmp_path):
+def test_training_samples_subset_scores_its_ground_truth_one(nusc, tmp_path):
     full = ground_truth_detections(nusc, 'mini_train')
     tokens = sorted(full['results'])[:2]
     assert len(full['results']) > 2
@@ -144,8 +143,11 @@ def test_metric_scores_dataset_indices_of_the_training_split(
     metric.process(None, samples)
     res = metric.compute_metrics(metric.results)
     key = 'pred_instances_3d_NuScenes/'
-    present = {dataset.metainfo['classes'][label] for s in samples
-               for label in s['pred_instances_3d']['labels_3d'].tolist()}
+    present = {
+        dataset.metainfo['classes'][label]
+        for s in samples
+        for label in s['pred_instances_3d']['labels_3d'].tolist()
+    }
     assert len(present) >= 5
     for name in present:
         ap = res[f'{key}{name}_AP_dist_1.0']

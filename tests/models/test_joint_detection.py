@@ -220,8 +220,8 @@ def test_det_neck_gives_the_head_a_finer_grid(det_cfg):
         labels_3d=torch.tensor([0]))
     hm = head.get_targets([gt])[0][0][0, 0]
     row, col = divmod(int(hm.flatten().argmax()), fine[1])
-    assert (row, col) == (int((-20.0 - PC_RANGE[1]) / cell_y),
-                          int((30.0 - PC_RANGE[0]) / cell_x))
+    assert (row, col) == (int(
+        (-20.0 - PC_RANGE[1]) / cell_y), int((30.0 - PC_RANGE[0]) / cell_x))
     assert 'det_neck.deblocks.0.0.weight' in model.state_dict()
 
 
@@ -382,15 +382,14 @@ def oracle_outputs(head, gts):
 
 
 @pytest.mark.parametrize('stride', [None, 2])
-def test_gt_boxes_through_prediction_path_give_ap_one(det_cfg,
-                                                      synthetic_infos,
+def test_gt_boxes_through_prediction_path_give_ap_one(det_cfg, synthetic_infos,
                                                       stride):
     """The glue loses nothing: predict -> NuScenesMetric gives AP 1, on
     the BEV's grid and on a det_neck's twice finer one."""
     dataset = det_dataset(det_cfg, synthetic_infos, 'val')
     neck = None if stride is None else det_neck(stride)
-    model = tiny.build(
-        tiny_model_cfg(tiny_det_head(det_cfg), det_neck=neck)).eval()
+    model = tiny.build(tiny_model_cfg(tiny_det_head(det_cfg),
+                                      det_neck=neck)).eval()
     head = model.det_head
     metric = METRICS.build(
         dict(

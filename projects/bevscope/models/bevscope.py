@@ -1117,9 +1117,8 @@ class BEVScope(Base3DDetector):
     # ------------------------------------------------------------------
     # joint detection
     # ------------------------------------------------------------------
-    def _build_det_head(self, det_head: OptConfigType,
-                        det_neck: OptConfigType, weight: float,
-                        train_depth: bool) -> None:
+    def _build_det_head(self, det_head: OptConfigType, det_neck: OptConfigType,
+                        weight: float, train_depth: bool) -> None:
         """Build the detection head (and neck) on the encoder's BEV grid."""
         self.det_head = self.det_neck = None
         self.det_loss_weight = weight

@@ -57,8 +57,8 @@ def read_val_records(work_dir: str,
                 # a validation: no 'iter'; BEVDiagnosticsHook rows of runs
                 # before it logged 'iter' hold only its bev/ readings
                 if 'iter' not in row and 'step' in row and any(
-                        not k.startswith(DIAGNOSTICS) for k in row
-                        if k != 'step'):
+                        not k.startswith(DIAGNOSTICS)
+                        for k in row if k != 'step'):
                     rows.append(row)
     by_iter: Dict[int, dict] = {}
     for row in rows:

@@ -371,8 +371,9 @@ def surround_mosaic(images: np.ndarray,
             raise ValueError(f'gt_depths must be (N, H, W) = {depths.shape}, '
                              f'got {gt_depths.shape}')
         true = tile(
-            _labelled([colourise_depth(d, depth_range, cmap)
-                       for d in gt_depths], ['true'] * len(names)), grid)
+            _labelled(
+                [colourise_depth(d, depth_range, cmap) for d in gt_depths],
+                ['true'] * len(names)), grid)
         bottom = np.concatenate([bottom, true], 0)
     bar = depth_bar(bottom.shape[0], depth_range, cmap)
     top = np.concatenate(

@@ -28,6 +28,10 @@ def z_turn(angle: float) -> np.ndarray:
     return turn
 
 
+#: Default angle range: any orientation.
+ROT_RANGE = (-math.pi, math.pi)
+
+
 @TRANSFORMS.register_module()
 class SurroundBEVRotate(BaseTransform):
     """Turn the BEV frame of a training sample by a random angle about z.
@@ -53,8 +57,7 @@ class SurroundBEVRotate(BaseTransform):
             radians. Defaults to (-pi, pi).
     """
 
-    def __init__(self, rot_range: Sequence[float] = (-math.pi, math.pi)
-                 ) -> None:
+    def __init__(self, rot_range: Sequence[float] = ROT_RANGE) -> None:
         if len(rot_range) != 2 or rot_range[0] > rot_range[1]:
             raise ValueError(f'SurroundBEVRotate: rot_range must be (low, '
                              f'high), got {rot_range}')

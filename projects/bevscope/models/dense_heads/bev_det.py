@@ -190,9 +190,10 @@ def det_neck_grid(neck: nn.Module, channels: int,
         out = neck([torch.zeros(1, channels, bev_h, bev_w)])
     neck.train(training)
     if not isinstance(out, (list, tuple)) or len(out) != 1:
+        got = len(out) if isinstance(out, (list, tuple)) else 1
         raise ValueError(f'BEVScope: det_neck must return a list of one map '
                          f'for the det_head, got {type(out).__name__} of '
-                         f'{len(out) if isinstance(out, (list, tuple)) else 1}')
+                         f'{got}')
     out_h, out_w = out[0].shape[-2:]
     stride = out_h // bev_h
     if stride < 1 or (out_h, out_w) != (bev_h * stride, bev_w * stride):
@@ -259,6 +260,5 @@ def det_loss_terms(losses: Dict[str, Tensor],
 
 __all__ = [
     'bev_grid', 'fit_det_head', 'det_neck_grid', 'det_class_names',
-    'check_det_classes',
-    'det_loss_terms'
+    'check_det_classes', 'det_loss_terms'
 ]
