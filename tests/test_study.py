@@ -355,9 +355,8 @@ def test_every_study_file_loads(path, monkeypatch):
         assert claim['better'] != claim['worse']
     # seed-major: every run's first seed, then every run's second, ...
     names = [run['name'] for run in study['runs']]
-    assert [(s['seed'], s['run']) for s in study['specs']] == [
-        (seed, name) for seed in study['seeds'] for name in names
-    ]
+    got = [(s['seed'], s['run']) for s in study['specs']]
+    assert got == [(seed, name) for seed in study['seeds'] for name in names]
 
 
 def test_detection_metrics_are_tabulated(tmp_path):
