@@ -157,15 +157,20 @@ def test_every_output_of_a_scene(tiny, data_root, tmp_path, capsys):
             # equal but where float rounding moves a colour-table step
             assert (diff.max(-1) == 0).mean() > 0.99 and diff.max() <= 8
         mosaic = read_rgb(folder / 'mosaic.png')
-        band = mosaic.shape[0] - 4 * h  # the title above
+        # the title above three blocks of 2 x 3 tiles: images, prediction
+        # and (the tiny world has dense depth) the true depth
+        band = mosaic.shape[0] - 6 * h
         assert band > 0 and 3 * w < mosaic.shape[1] < 4 * w
         assert mosaic[:band].any()
         mosaic = mosaic[band:]
         # CAM_FRONT in the middle of the first row, its depth below
         assert np.array_equal(mosaic[2 * h:3 * h, w:2 * w],
                               colourise_depth(depth['CAM_FRONT'], RANGE))
-        assert np.array_equal(mosaic[3 * h:, 2 * w:3 * w],
+        assert np.array_equal(mosaic[3 * h:4 * h, 2 * w:3 * w],
                               colourise_depth(depth['CAM_BACK_RIGHT'], RANGE))
+        true_front = mosaic[4 * h:5 * h, w:2 * w]
+        assert not np.array_equal(true_front, mosaic[2 * h:3 * h, w:2 * w])
+        assert (true_front[h // 2:] > 0).any()  # the road has depth
         xyz, rgb = read_ply(folder / 'points.ply')
         valid = sum(
             ((d > EVAL[0]) & (d < EVAL[1])).sum() for d in depth.values())
@@ -190,7 +195,7 @@ def test_every_output_of_a_scene(tiny, data_root, tmp_path, capsys):
     width = mosaic.shape[1] + mosaic.shape[1] % 2  # padded to even
     assert video.get(cv2.CAP_PROP_FRAME_WIDTH) == width
     # the frames are the titled mosaics
-    height = band + 4 * h
+    height = band + 6 * h
     assert video.get(cv2.CAP_PROP_FRAME_HEIGHT) == height + height % 2
 
 

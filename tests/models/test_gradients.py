@@ -21,12 +21,14 @@ import tiny
 CONFIGS = sorted(
     p.name for p in tiny.CONFIGS.glob('*synthetic*.py')
     if p.name != 'bevscope_bevformer_synthetic_swap-bev.py')
-# the detection-only control freezes what no loss of it reaches
+# the detection-only configs (control, overfit check, recipe) freeze what
+# no loss of theirs reaches
 FROZEN = {
-    'bevscope_bevformer_det-only_synthetic.py': ['depth_head', 'pose_net'],
-    # motion_source='ego_pose': the recorded poses replace the pose net
-    'bevscope_bevformer_synthetic_ego-pose.py': ['pose_net']
+    name: ['depth_head', 'pose_net']
+    for name in CONFIGS if '_det-only_' in name
 }
+# motion_source='ego_pose': the recorded poses replace the pose net
+FROZEN['bevscope_bevformer_synthetic_ego-pose.py'] = ['pose_net']
 _batches = {}
 
 
@@ -41,6 +43,7 @@ def first_batch(dataset_cfg) -> dict:
 
 def test_every_synthetic_config_is_checked():
     assert len(CONFIGS) >= 10 and set(FROZEN) <= set(CONFIGS)
+    assert 'bevscope_bevformer_det-only_synthetic.py' in FROZEN
     for encoder in ('bevformer', 'bevformer-tiny', 'bevdet', 'bevdet4d',
                     'camera-only', 'bevformer_det', 'bevdet_det'):
         assert f'bevscope_{encoder}_synthetic.py' in CONFIGS, encoder
