@@ -259,6 +259,8 @@ def test_det_head_needs_a_bev_and_det_only_a_head(det_cfg):
                 tiny_det_head(det_cfg), bev_encoder=None, img_neck=None))
     with pytest.raises(ValueError, match='det_head'):
         MODELS.build(tiny_model_cfg(None, train_depth=False))
+    with pytest.raises(ValueError, match='det_neck feeds a det_head'):
+        MODELS.build(tiny_model_cfg(None, det_neck=det_neck(2)))
 
 
 def test_heatmap_prior_is_applied(det_cfg):

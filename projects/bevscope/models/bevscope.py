@@ -1124,6 +1124,9 @@ class BEVScope(Base3DDetector):
         self.det_loss_weight = weight
         self.train_depth = train_depth
         if det_head is None:
+            if det_neck is not None:
+                raise ValueError('BEVScope: det_neck feeds a det_head; none '
+                                 'is given')
             if not train_depth:
                 raise ValueError('BEVScope: train_depth=False leaves nothing '
                                  'to train without a det_head')
