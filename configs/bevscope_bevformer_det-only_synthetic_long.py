@@ -9,30 +9,20 @@
 # bevscope_bevformer_synthetic_long_det-pretrained.py. docs/detection.md
 # has what it reaches (it does not yet generalise far).
 #   python tools/train.py configs/bevscope_bevformer_det-only_synthetic_long.py
-_base_ = ['./bevscope_bevformer_det-only_synthetic.py']
+_base_ = [
+    './bevscope_bevformer_det-only_synthetic.py',
+    './_base_/schedules/synthetic_long.py'
+]
 
 # before ObjectRangeFilter and PackSurroundInputs (the last two)
 train_pipeline = _base_.train_pipeline[:-2] + [dict(type='SurroundBEVRotate')
                                                ] + _base_.train_pipeline[-2:]
 train_dataloader = dict(dataset=dict(pipeline=train_pipeline))
 
+# the long schedule's warm-up and cosine decay, over 70 epochs
 det_max_epochs = 70
 optim_wrapper = dict(optimizer=dict(lr=1e-3))
-param_scheduler = [
-    dict(
-        type='LinearLR',
-        start_factor=0.1,
-        by_epoch=True,
-        begin=0,
-        end=1,
-        convert_to_iter_based=True),
-    dict(
-        type='CosineAnnealingLR',
-        by_epoch=True,
-        begin=1,
-        end=det_max_epochs,
-        eta_min=1e-5,
-        convert_to_iter_based=True)
-]
+warm_up, cosine = _base_.long_param_scheduler
+param_scheduler = [warm_up, dict(cosine, end=det_max_epochs)]
 train_cfg = dict(max_epochs=det_max_epochs, val_interval=10)
 default_hooks = dict(checkpoint=dict(interval=10, max_keep_ckpts=2))
