@@ -4,6 +4,8 @@
     python tools/create_synthetic_nuscenes.py --out /tmp/tiny --scenes 2 \\
         --seconds 3 --scale 0.1 --workers 2
     python tools/create_synthetic_nuscenes.py --out /tmp/clean --clean
+    python tools/create_synthetic_nuscenes.py --scenes 5 --val-scenes 2 \
+        --out data/nuscenes-synthetic-2val  # the default + a second val scene
 
 The output loads with ``NuScenes(version='v1.0-mini', dataroot=OUT)`` and
 holds dense true depth and instance masks beside the nuScenes files (see
@@ -46,6 +48,13 @@ def parse_args(
         default=defaults.scenes,
         help='number of scenes, 1-10 (v1.0-mini names; '
         'from 2 on at least one is val)')
+    parser.add_argument(
+        '--val-scenes',
+        type=int,
+        default=defaults.val_scenes,
+        help='how many of them are val scenes, 0-2 (default: one from 2 '
+        'scenes on, two from 8); --scenes 5 --val-scenes 2 is the default '
+        'world plus a second val scene')
     parser.add_argument(
         '--seconds',
         type=_positive(float),
@@ -103,6 +112,7 @@ def main(argv: Optional[List[str]] = None) -> None:
     try:
         cfg = SyntheticConfig(
             scenes=args.scenes,
+            val_scenes=args.val_scenes,
             seconds=args.seconds,
             scale=args.scale,
             seed=args.seed,

@@ -197,6 +197,49 @@ def test_same_seed_gives_identical_tables(tmp_path):
         shallow=False)
 
 
+def test_a_second_val_scene_leaves_the_others_as_they_were(tmp_path):
+    """``val_scenes=2`` adds scene-0916 to a world and changes nothing of
+    the scenes it already had (same tokens, same pixels), so that the
+    training set stays the one the smaller world trains on."""
+    base = SyntheticConfig(**{**MICRO.__dict__, 'scenes': 2})
+    more = SyntheticConfig(**{**MICRO.__dict__, 'scenes': 3, 'val_scenes': 2})
+    a = generate(str(tmp_path / 'a'), base, progress=False)
+    b = generate(str(tmp_path / 'b'), more, progress=False)
+    splits = create_splits_scenes()
+
+    def scenes(root):
+        nusc = NuScenes(version='v1.0-mini', dataroot=root, verbose=False)
+        out = {}
+        for scene in nusc.scene:
+            tokens, token = [], scene['first_sample_token']
+            while token:
+                tokens.append(token)
+                token = nusc.get('sample', token)['next']
+            out[scene['name']] = tokens
+        return nusc, out
+
+    nusc_a, in_a = scenes(a)
+    nusc_b, in_b = scenes(b)
+    assert list(in_a) == ['scene-0061', 'scene-0103']
+    assert list(in_b) == ['scene-0061', 'scene-0103', 'scene-0916']
+    assert [n in splits['mini_val'] for n in in_b] == [False, True, True]
+    for name, tokens in in_a.items():
+        assert in_b[name] == tokens, name
+        for token in tokens:
+            for cam in CAMERA_NAMES:
+                sd = nusc_a.get('sample_data',
+                                nusc_a.get('sample', token)['data'][cam])
+                assert filecmp.cmp(
+                    Path(a) / sd['filename'],
+                    Path(b) / sd['filename'],
+                    shallow=False), (name, cam)
+    assert not set(in_b['scene-0916']) & set(in_b['scene-0103'])
+    with pytest.raises(ValueError, match='val_scenes must be in'):
+        SyntheticConfig(scenes=5, val_scenes=3).validate()
+    with pytest.raises(ValueError, match='val_scenes must be in'):
+        SyntheticConfig(scenes=10, val_scenes=1).validate()
+
+
 def test_existing_dataset_needs_overwrite(tmp_path, capsys):
     out = tmp_path / 'data'
     generate(str(out), MICRO, progress=False)
@@ -223,6 +266,7 @@ def test_existing_dataset_needs_overwrite(tmp_path, capsys):
     (['--scale', '-0.5'], 'must be positive'),
     (['--scale', '1.5'], 'scale must be in'),
     (['--scenes', '11'], 'scenes must be in'),
+    (['--scenes', '4', '--val-scenes', '3'], 'val_scenes must be in'),
     (['--seconds', '0.5'], 'seconds must be in'),
     (['--exposure-range', '1.2', '0.9'], 'exposure_range must be'),
     (['--exposure-range', '0', '1'], 'exposure_range must be'),

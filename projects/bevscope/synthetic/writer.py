@@ -94,8 +94,13 @@ class SyntheticConfig:
 
     Args:
         scenes (int): number of scenes, 1 to 10 (named after v1.0-mini's
-            train scenes, then its val scenes: one val scene from 2 scenes
-            on, two from 8). Defaults to 4.
+            train scenes, then its val scenes). Defaults to 4.
+        val_scenes (int, optional): how many of them are val scenes, 0 to
+            2 (v1.0-mini has two), leaving at most 8 train scenes. A scene
+            is a pure function of ``seed`` and its index, so ``scenes=5,
+            val_scenes=2`` is the default world plus a second val scene
+            (scene-0916): the same training set, twice the val samples.
+            Defaults to None: one val scene from 2 scenes on, two from 8.
         seconds (float): scene length, 1 to 20 s (2 Hz keyframes).
             Defaults to 8.0.
         scale (float): image size relative to 1600x900, (0, 1].
@@ -123,6 +128,7 @@ class SyntheticConfig:
             0.008.
     """
     scenes: int = 4
+    val_scenes: Optional[int] = None
     seconds: float = 8.0
     scale: float = 0.2
     seed: int = 0
@@ -145,6 +151,14 @@ class SyntheticConfig:
         if not 1 <= self.scenes <= MAX_SCENES:
             raise ValueError(f'scenes must be in [1, {MAX_SCENES}] (the '
                              f'v1.0-mini scene names), got {self.scenes}')
+        low = max(0, self.scenes - len(mini_train))
+        high = min(self.scenes, len(mini_val))
+        if self.val_scenes is not None and not (low <= self.val_scenes <=
+                                                high):
+            raise ValueError(
+                f'val_scenes must be in [{low}, {high}] for {self.scenes} '
+                f'scenes (v1.0-mini has {len(mini_train)} train and '
+                f'{len(mini_val)} val scenes), got {self.val_scenes}')
         if not 1.0 <= self.seconds <= MAX_SECONDS:
             raise ValueError(f'seconds must be in [1, {MAX_SECONDS:g}] (at '
                              f'least two keyframes), got {self.seconds}')
@@ -176,10 +190,21 @@ class SyntheticConfig:
         return not self.clean
 
 
-def scene_names(num: int) -> List[str]:
-    """v1.0-mini scene names for ``num`` scenes: train first, then val."""
-    num_val = 0 if num < 2 else (1 if num < 8 else 2)
-    num_val = max(num_val, num - len(mini_train))
+def scene_names(num: int, num_val: Optional[int] = None) -> List[str]:
+    """v1.0-mini scene names for ``num`` scenes: train first, then val.
+
+    Args:
+        num (int): scenes in all, 1 to 10.
+        num_val (int, optional): val scenes among them. Defaults to None:
+            one from 2 scenes on, two from 8 (and as many as the 8 train
+            names leave).
+
+    Returns:
+        list[str]: ``num`` names, the ``num - num_val`` train ones first.
+    """
+    if num_val is None:
+        num_val = 0 if num < 2 else (1 if num < 8 else 2)
+        num_val = max(num_val, num - len(mini_train))
     return list(mini_train[:num - num_val]) + list(mini_val[:num_val])
 
 
@@ -191,7 +216,7 @@ def traffic_profile(cfg: SyntheticConfig, scene: int) -> str:
     scenes; train scenes cycle through ``'busy'``, ``'quiet'`` (no fast
     mover at all) and ``'mixed'``.
     """
-    if scene_names(cfg.scenes)[scene] in mini_val:
+    if scene_names(cfg.scenes, cfg.val_scenes)[scene] in mini_val:
         return 'mixed'
     return ('busy', 'quiet', 'mixed')[scene % 3]
 
@@ -222,7 +247,8 @@ def world_time(scene: int, timestamp: int) -> float:
 
 def log_name(cfg: SyntheticConfig, scene: int) -> str:
     """Log (file-name prefix) of a scene."""
-    return f'synthetic-seed{cfg.seed}-{scene_names(cfg.scenes)[scene]}'
+    name = scene_names(cfg.scenes, cfg.val_scenes)[scene]
+    return f'synthetic-seed{cfg.seed}-{name}'
 
 
 def timeline(cfg: SyntheticConfig, scene: int) -> Dict[str, List[Frame]]:
@@ -468,7 +494,7 @@ def build_tables(cfg: SyntheticConfig, stats: Dict[Tuple[int, str], dict],
             modality='lidar' if ch == LIDAR_NAME else 'camera')
         for ch in channels
     ]
-    names = scene_names(cfg.scenes)
+    names = scene_names(cfg.scenes, cfg.val_scenes)
     map_token = _token(seed, 'map')
     instances = {}
     for scene, name in enumerate(names):
@@ -786,7 +812,7 @@ def _generate_into(root: str, cfg: SyntheticConfig, workers: int,
         camera_effects=f'{CAMERA_TABLE}: image = radiance * gains[file] * '
         '(1 - vignetting * r^2) + noise, r = distance from the principal '
         'point / half diagonal',
-        scenes=scene_names(cfg.scenes),
+        scenes=scene_names(cfg.scenes, cfg.val_scenes),
         traffic=[traffic_profile(cfg, i) for i in range(cfg.scenes)])
     with open(osp.join(root, MARKER), 'w') as f:
         json.dump(meta, f, indent=1, sort_keys=True)
