@@ -53,3 +53,20 @@ def synthetic_root(tmp_path_factory: pytest.TempPathFactory) -> str:
     cfg = SyntheticConfig(
         scenes=2, seconds=2.0, scale=0.1, seed=0, lidar_azimuth_steps=540)
     return generate(str(out), cfg, workers=2, progress=False)
+
+
+@pytest.fixture(scope='session')
+def tiny_study(synthetic_infos, tmp_path_factory):
+    """The tiny study of ``tests/study_configs.py`` (2 configs x 2 seeds x 2
+    steps, curves), trained once per session.
+
+    Tests may add runs and studies beside it and delete a file that the
+    study writes again, but leave its finished runs as they are.
+
+    Returns:
+        tuple[Path, Path, str]: The study file, its work dir and what the
+        study printed.
+    """
+    import study_configs
+    return study_configs.train_tiny_study(
+        tmp_path_factory.mktemp('study'), synthetic_infos)
