@@ -90,10 +90,11 @@ class PairedInitHook(Hook):
     Runner's own ``init_weights`` (which then skips the modules initialised
     here) and before a checkpoint is loaded or resumed (which replaces
     them); never again: ``runner.test()`` calls ``before_run`` too, after
-    the weights are trained or loaded. ``tools/study.py`` adds it to
-    every run, so that one seed gives every variant of a study the same
-    initial weights of the modules they share (on one kind of device: a
-    model the Runner has moved to a GPU draws on the GPU's generator).
+    the weights are trained or loaded. A study (``tools/study.py``,
+    :func:`projects.bevscope.studies.run_config`) adds it to every run, so
+    that one seed gives every variant of a study the same initial weights
+    of the modules they share (on one kind of device: a model the Runner
+    has moved to a GPU draws on the GPU's generator).
     Every generator is as before afterwards.
 
     Args:
