@@ -2,8 +2,9 @@
 through the package by the ``tiny_study`` fixture, each run a process of
 its own through ``python -m projects.bevscope.studies --run-one``):
 ``--report-only`` in a process of its own prints the table it writes and
-where it is; a changed override is refused in one line. The study engine
-itself is tested in ``tests/studies/``."""
+where it is; a changed override is refused in one line; failed runs end
+it with an error naming them, after the table of the others. The study
+engine itself is tested in ``tests/studies/``."""
 import os
 import subprocess
 import sys
@@ -17,7 +18,7 @@ import tiny
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_the_command_line(tiny_study):
+def test_the_command_line(tiny_study, monkeypatch):
     study, work_dir, _ = tiny_study
     # the table of the finished runs as they are now, from the package
     table = build_report(load_study(str(study), str(work_dir)))
@@ -48,3 +49,15 @@ def test_the_command_line(tiny_study):
     assert message.startswith('error: ') and '\n' not in message
     assert 'train_cfg.max_epochs: 2 -> 3' in message
     assert 'bev_seed0.json' in message
+
+    # a failed run: the table of the others is still written, then the
+    # tool ends with an error naming the failed runs
+    tool = tiny.load_tool('study')
+    monkeypatch.setattr(tool, 'run_study', lambda *args: ['bev seed 1'])
+    (work_dir / 'tiny.md').unlink()
+    with pytest.raises(SystemExit) as exit_:
+        tool.main([str(study), '--work-dir', str(work_dir)])
+    assert str(exit_.value.code) == (
+        'error: 1 run(s) failed: bev seed 1 (logs: study.log in each work '
+        'dir)')
+    assert (work_dir / 'tiny.md').read_text() == table

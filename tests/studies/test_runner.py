@@ -389,7 +389,7 @@ def test_a_killed_run_resumes_and_ends_as_if_never_stopped(
 
     monkeypatch.setenv('KILL_AFTER_FIRST_CHECKPOINT', '1')
     out = study_configs.run_study(study, folder, may_fail=True)
-    assert 'FAILED' in out, out
+    assert 'FAILED (bev seed 0, exit -9)' in out, out  # -9: SIGKILL
     assert not (cut / 'results' / 'bev_seed0.json').exists()
     assert (run_dir / 'epoch_1.pth').exists()
     assert not (run_dir / 'epoch_2.pth').exists()
