@@ -107,10 +107,11 @@ def test_det_cost_counts_the_candidates_that_reach_nms():
         def data_preprocessor(self, batch, training):
             return dict(inputs={}, data_samples=[])
 
-        def _forward(self, inputs, samples):
+        def __call__(self, inputs, samples, mode):
+            assert mode == 'tensor'
             return dict(bev=torch.zeros(1))
 
-        def _det_feats(self, bev):
+        def det_feats(self, bev):
             return [bev]
 
     model = Model()

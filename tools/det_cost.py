@@ -62,8 +62,8 @@ def candidates(model, batch) -> int:
     head = model.det_head
     data = model.data_preprocessor(batch, False)
     with torch.no_grad():
-        bev = model._forward(data['inputs'], data['data_samples'])['bev']
-        outs = head(model._det_feats(bev))
+        bev = model(data['inputs'], data['data_samples'], mode='tensor')['bev']
+        outs = head(model.det_feats(bev))
     coder = head.bbox_coder
     total = 0
     for task in outs:

@@ -31,7 +31,6 @@ from mmengine.dataset import pseudo_collate  # noqa: E402
 from mmengine.registry import init_default_scope  # noqa: E402
 from mmengine.runner import load_checkpoint  # noqa: E402
 
-from projects.bevscope.models import geometry  # noqa: E402
 from projects.bevscope.synthetic import load_dense_depth  # noqa: E402
 from projects.bevscope.utils import load_config  # noqa: E402
 
@@ -76,10 +75,9 @@ def true_geometry(dataset, index: int, model) -> dict:
             dense[None, None], inputs['imgs'].shape[-2:],
             mode='nearest-exact')[0]
         depth.append(dense.masked_fill(dense <= 0, float('inf')))
-    cam2global = inputs['ego2global'] @ inputs['cam2ego']
-    frame_ids = model._frame_ids(inputs, data['data_samples'])
+    frame_ids = model.frame_ids(inputs, data['data_samples'])
     motions = {
-        t: geometry.inverse(cam2global[:, :, t]) @ cam2global[:, :, 0]
+        t: model.ego_motion(inputs, t)
         for t in range(1, len(frame_ids))
     }
     return dict(
@@ -117,7 +115,7 @@ def losses_at_scale(model,
     if disps is None:
         depths = [world['depth']]
     else:
-        depths = [model._to_depth(d, cam2img) for d in disps]
+        depths = [model.to_depth(d, cam2img) for d in disps]
     disps = [model.metric_to_disp(k * d, cam2img) for d in depths]
     losses = model.depth_losses(inputs, world['frame_ids'], disps, scaled)
     return {key: float(value) for key, value in losses.items()}

@@ -1,6 +1,6 @@
 """A non-finite loss skips the update with mixed precision (AMP) too.
 
-``BEVScope._guard_finite`` answers a non-finite loss with zero losses that
+BEVScope's ``guard_finite`` answers a non-finite loss with zero losses that
 reach no parameter. ``torch.cuda.amp.GradScaler`` asserts on such a step;
 ``BEVScopeAmpOptimWrapper`` leaves the step out. On a CPU-only machine the
 scaler's bookkeeping runs on CPU tensors (torch 2.1 has no CPU kernels for
@@ -17,7 +17,7 @@ from torch import nn
 from torch.cuda.amp import GradScaler, grad_scaler
 
 from projects.bevscope.engine import BEVScopeAmpOptimWrapper
-from projects.bevscope.models import BEVScope
+from projects.bevscope.models.losses.utils import guard_finite
 
 DEVICES = ['cpu'] + (['cuda'] if torch.cuda.is_available() else [])
 pytestmark = pytest.mark.filterwarnings(
@@ -77,7 +77,7 @@ def guarded_loss(model: nn.Module, x: torch.Tensor, nan: bool):
     """The model's loss after BEVScope's finite guard (as in training)."""
     out = model(x).mean()
     losses = dict(loss_a=out * (float('nan') if nan else 1.0), loss_b=out)
-    guarded = BEVScope._guard_finite(None, losses)
+    guarded = guard_finite(losses)
     return sum(guarded.values())
 
 

@@ -159,7 +159,7 @@ def test_joint_pose_and_spatio_temporal_sources():
                        inputs['cam2ego'][:, :, 0])['cam_T_cam']
         for t, f in ((1, -1), (2, 1))
     }
-    src = model._photo_sources(inputs, [0, -1, 1], motions)
+    src = model.photo_sources(inputs, [0, -1, 1], motions)
     # 2 temporal + 2 spatial + 2 x 2 spatio-temporal views per camera
     assert src['img'].shape[2] == 8 and src['identity'].shape[2] == 2
     # which camera j and frame t each source is, read off its image (every
@@ -195,7 +195,7 @@ def test_predict_gives_metric_depth_per_camera():
     assert depth.shape == (6, 64, 64)
     assert (depth >= 0.5).all() and (depth <= 40.0).all()
     assert 5.0 < depth.median() < 20.0  # init_depth
-    disp = model._forward(inputs, samples)['disp']
+    disp = model(inputs, samples, mode='tensor')['disp']
     assert [tuple(d.shape) for d in disp] == [(1, 6, 1, 64 // 2**s, 64 // 2**s)
                                               for s in range(4)]
 
@@ -212,9 +212,9 @@ def test_batch_elements_are_independent():
     inputs = {k: v.double() for k, v in inputs.items()}
     single = {k: v[1:] for k, v in inputs.items()}
     with torch.no_grad():
-        both = model._forward(inputs, samples)['disp'][0]
-        alone = model._forward(single, samples[1:])['disp'][0]
-        again = model._forward(inputs, samples)['disp'][0]
+        both = model(inputs, samples, mode='tensor')['disp'][0]
+        alone = model(single, samples[1:], mode='tensor')['disp'][0]
+        again = model(inputs, samples, mode='tensor')['disp'][0]
     assert torch.allclose(both[1:], alone, rtol=0, atol=1e-12)
     assert torch.equal(both, again)
 
@@ -229,7 +229,7 @@ def test_spatial_sources_use_the_extrinsics():
             photometric_loss=dict(type='PhotometricLoss'),
             min_depth=20.0))
     inputs, samples = make_batch(b=1)
-    src = model._photo_sources(inputs, [0, -1, 1], {})
+    src = model.photo_sources(inputs, [0, -1, 1], {})
     # 3 cameras in a ring: each has two neighbours -> two spatial sources
     assert src['img'].shape[:3] == (1, 3, 2) and src['identity'] is None
     cam2global = inputs['ego2global'][0, :, 0] @ inputs['cam2ego'][0, :, 0]
@@ -380,8 +380,8 @@ def test_true_depth_and_motion_minimise_the_photometric_loss(synthetic_infos):
 
     def loss(sources, scale):
         model.sources = (sources, )
-        src = model._photo_sources(inputs, [0, -1, 1],
-                                   truth if sources == 'temporal' else {})
+        src = model.photo_sources(inputs, [0, -1, 1],
+                                  truth if sources == 'temporal' else {})
         b, n, s = src['img'].shape[:3]
         h, w = depth.shape[-2:]
         out = warp(

@@ -114,7 +114,7 @@ def test_depth_losses_ignore_autocast():
     inputs, samples = make_batch()
     frame_ids = samples[0].frame_ids
     with torch.no_grad():
-        disps = model._forward(inputs, samples)['disp']
+        disps = model(inputs, samples, mode='tensor')['disp']
         motions = {
             t: model.ego_motion(inputs, t)
             for t in range(1, len(frame_ids))

@@ -139,9 +139,9 @@ def test_history_frame_feeds_the_bev_only_with_temporal_bev():
     for temporal_bev in (True, False):
         model = tiny.build(model_cfg(temporal_bev=temporal_bev)).eval()
         with torch.no_grad():
-            ref = model._forward(inputs, samples)['disp'][0]
-            out_hist = model._forward(hist, samples)['disp'][0]
-            out_prev = model._forward(prev, samples)['disp'][0]
+            ref = model(inputs, samples, mode='tensor')['disp'][0]
+            out_hist = model(hist, samples, mode='tensor')['disp'][0]
+            out_prev = model(prev, samples, mode='tensor')['disp'][0]
         # the photometric frame t-1 never feeds the BEV
         assert torch.equal(ref, out_prev)
         if temporal_bev:
@@ -208,26 +208,26 @@ def run_scene(model, steps, scene='scene-a', dtype=torch.float32):
     with torch.no_grad():
         for step in steps:
             inputs, samples = make_sample(step, scene=scene, dtype=dtype)
-            out.append(model._forward(inputs, samples)['disp'][0])
+            out.append(model(inputs, samples, mode='tensor')['disp'][0])
     return out
 
 
 def spy_history(model):
     """Record every history computation of ``model`` (an instance
-    attribute over the method; ``del model._history_state`` ends it).
+    attribute over the method; ``del model.history_state`` ends it).
 
     Returns:
         tuple[list, list]: The batch size and the output of each.
     """
     calls, outs = [], []
-    compute = model._history_state
+    compute = model.history_state
 
     def spy(inputs, index):
         calls.append(inputs['imgs'].shape[0])
         outs.append(compute(inputs, index))
         return outs[-1]
 
-    model._history_state = spy
+    model.history_state = spy
     return calls, outs
 
 
@@ -274,9 +274,9 @@ def bevdet4d_scene():
         with torch.no_grad():
             for step in range(4):
                 inputs, samples = make_sample(step, dtype=dtype)
-                hit = cached._cache.get(('scene-a', step - 1))
+                hit = cached.history_states.get(('scene-a', step - 1))
                 disp = [
-                    m._forward(inputs, samples)['disp'][0]
+                    m(inputs, samples, mode='tensor')['disp'][0]
                     for m in (cached, plain)
                 ]
                 run['disp'].append(disp)
@@ -286,9 +286,9 @@ def bevdet4d_scene():
                     run['lidar2global'].append(
                         (hit['lidar2global'], redo['lidar2global'][0]))
             # keyframe 3 with keyframe 1 as its history (not counted)
-            del plain._history_state
+            del plain.history_state
             inputs, samples = make_sample(3, history_step=1, dtype=dtype)
-            run['moved'] = plain._forward(inputs, samples)['disp'][0]
+            run['moved'] = plain(inputs, samples, mode='tensor')['disp'][0]
         runs[dtype] = run
     return runs
 
@@ -367,7 +367,7 @@ def test_history_cache_falls_back_at_a_gap_a_new_scene_and_train():
     with torch.no_grad():
         for step in (1, 2):
             inputs, samples = make_sample(step, history='prev')
-            model._forward(inputs, samples)
+            model(inputs, samples, mode='tensor')
     assert calls == [1, 1, 1, 1, 1, 1]
 
 
@@ -382,12 +382,12 @@ def test_history_cache_in_a_batch_computes_only_the_misses():
     inputs = {k: torch.cat([b[0][k] for b in batch]) for k in batch[0][0]}
     samples = [b[1][0] for b in batch]
     with torch.no_grad():
-        both = model._forward(inputs, samples)['disp'][0]
+        both = model(inputs, samples, mode='tensor')['disp'][0]
     assert calls == [1, 1]  # sample 1 from the cache, sample 4 computed
     alone = tiny.build(model_cfg('bevdet4d',
                                  history_cache=False)).eval().double()
     with torch.no_grad():
-        ref = [alone._forward(*b)['disp'][0] for b in batch]
+        ref = [alone(*b, mode='tensor')['disp'][0] for b in batch]
     assert torch.allclose(both, torch.cat(ref), rtol=0, atol=1e-12)
 
 
@@ -400,13 +400,13 @@ def test_zero_bev_control_has_the_parameters_and_no_bev_information(encoder):
                                                    for p in full.parameters())
     inputs, samples = make_sample(2)
     with torch.no_grad():
-        ref = model._forward(inputs, samples)
-        ref_full = full._forward(inputs, samples)['disp'][0]
+        ref = model(inputs, samples, mode='tensor')
+        ref_full = full(inputs, samples, mode='tensor')['disp'][0]
         for module in (model.bev_encoder, full.bev_encoder):
             for param in module.parameters():
                 param.add_(torch.randn_like(param))
-        out = model._forward(inputs, samples)
-        out_full = full._forward(inputs, samples)['disp'][0]
+        out = model(inputs, samples, mode='tensor')
+        out_full = full(inputs, samples, mode='tensor')['disp'][0]
     assert torch.equal(ref['disp'][0], out['disp'][0])
     assert (ref_full - out_full).abs().max() > 1e-6
     # the BEV itself is still given out (for a detection head)
@@ -467,7 +467,7 @@ def test_batch_with_history_needs_matching_frames():
     inputs, samples = make_sample(1)
     samples[0].set_metainfo(dict(frame_ids=[0]))  # T = 2 but one id
     with pytest.raises(ValueError, match='history frame last'):
-        model._forward(inputs, samples)
+        model(inputs, samples, mode='tensor')
 
 
 # ----------------------------------------------------------------------

@@ -210,7 +210,7 @@ def test_det_neck_gives_the_head_a_finer_grid(det_cfg):
     assert head.train_cfg['voxel_size'][:2] == pytest.approx([cell_x, cell_y])
     assert head.bbox_coder.voxel_size == pytest.approx([cell_x, cell_y])
     assert head.train_cfg['point_cloud_range'] == PC_RANGE
-    feats = model._det_feats(torch.zeros(2, 8, *BEV_SHAPE))
+    feats = model.det_feats(torch.zeros(2, 8, *BEV_SHAPE))
     assert head(feats)[0][0]['heatmap'].shape[-2:] == fine
     from mmdet3d.structures import LiDARInstance3DBoxes
     gt = InstanceData(

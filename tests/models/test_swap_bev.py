@@ -54,7 +54,7 @@ def head_bev(net, item):
     try:
         data = net.data_preprocessor(pseudo_collate([item]))
         with torch.no_grad():
-            out = net._forward(data['inputs'], data['data_samples'])
+            out = net(data['inputs'], data['data_samples'], mode='tensor')
     finally:
         handle.remove()
     return seen[0], out
@@ -120,11 +120,12 @@ def test_head_gets_the_partner_bev_and_the_cache_keeps_the_own(
         assert not torch.equal(got_bev, ref_bev)
         # the own BEV is still built (and given to a detection head)
         assert torch.equal(got['bev'], ref['bev'])
-        assert plain._cache.keys() == swapped._cache.keys()
-        for key, entry in plain._cache.items():
+        assert plain.history_states.keys() == swapped.history_states.keys()
+        for key, entry in plain.history_states.items():
             for name, value in entry.items():
-                assert torch.equal(swapped._cache[key][name], value), name
-    assert len(plain._cache) == 1
+                assert torch.equal(swapped.history_states[key][name],
+                                   value), name
+    assert len(plain.history_states) == 1
 
 
 def test_swap_needs_partner_frames_an_encoder_and_test_time(synthetic_infos):

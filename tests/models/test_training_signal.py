@@ -78,7 +78,7 @@ def world_batch(cfg, infos, index=0, seed=0):
             mode='nearest-exact')[0]
         depth.append(dense.masked_fill(dense <= 0, float('inf')))
     cam2global = inputs['ego2global'] @ inputs['cam2ego']
-    frame_ids = model._frame_ids(inputs, data['data_samples'])
+    frame_ids = model.frame_ids(inputs, data['data_samples'])
     motions = {
         t: inverse(cam2global[:, :, t]) @ cam2global[:, :, 0]
         for t in range(1, len(frame_ids))
@@ -94,7 +94,8 @@ def world_batch(cfg, infos, index=0, seed=0):
 def as_disp(model, depth, cam2img):
     """The sigmoid disparity of metric ``depth`` (clamped to the range)."""
     if model.focal_scale is not None:
-        depth = depth / model._focal_factor(cam2img)[..., None, None, None]
+        depth = depth / (cam2img[..., 0, 0] / model.focal_scale)[..., None,
+                                                                 None, None]
     depth = depth.clamp(model.min_depth, model.max_depth)
     return depth_to_disp(depth, model.min_depth, model.max_depth)
 
@@ -107,10 +108,10 @@ def scaled_world_losses(world, k, spatial_mode):
     for t, m in world['motions'].items():
         motions[t] = m.clone()
         motions[t][..., :3, 3] *= k
-    src = model._photo_sources(inputs, world['frame_ids'], motions)
+    src = model.photo_sources(inputs, world['frame_ids'], motions)
     disp = as_disp(model, k * world['depth'], inputs['cam2img'][:, :, 0])
     with torch.no_grad():
-        return model._photometric(inputs, [disp], src)
+        return model.photometric(inputs, [disp], src)
 
 
 # ----------------------------------------------------------------------
@@ -199,15 +200,15 @@ def test_separate_spatial_term_is_its_own_minimum():
     assert 'loss_spatial' not in model.loss(inputs, samples)
     model.spatial_mode = 'separate'
     # the spatial term, computed from the sources independently
-    disp = model._forward(inputs, samples)['disp']
+    disp = model(inputs, samples, mode='tensor')['disp']
     cam2global = inputs['ego2global'] @ inputs['cam2ego']
     motions = {
         t: inverse(cam2global[:, :, t]) @ cam2global[:, :, 0]
         for t in (1, 2)
     }
-    src = model._photo_sources(inputs, [0, -1, 1], motions)
+    src = model.photo_sources(inputs, [0, -1, 1], motions)
     assert src['frames'] == [0, 1, -1, -1]
-    terms = model._photometric(inputs, disp, src)
+    terms = model.photometric(inputs, disp, src)
     h, w = inputs['imgs'].shape[-2:]
     K = inputs['cam2img'][0, :, 0]
     warped, valid = [], []
@@ -269,7 +270,7 @@ def test_focal_normalised_depth_in_prediction(monkeypatch):
     model = build(tiny_model_cfg(CAMS[:3], focal_scale=40.0)).eval()
     inputs, samples = two_focal_batch()
     disp = torch.full((1, 3, 1, 64, 64), 0.3)
-    monkeypatch.setattr(model, '_predict_disp',
+    monkeypatch.setattr(model, 'forward_depth',
                         lambda *args: dict(disp=[disp]))
     depth = model.predict(inputs, samples)[0].pred_depth.depth
     plain = disp_to_depth(disp, model.min_depth, model.max_depth).depth
@@ -299,8 +300,8 @@ def test_focal_normalised_depth_in_the_losses():
             @ inputs['ego2global'][:, :, 0] @ inputs['cam2ego'][:, :, 0]
             for t in (1, 2)
         }
-        src = model._photo_sources(inputs, [0, -1, 1], motions)
-        values[focal] = model._photometric(inputs, [disp], src)
+        src = model.photo_sources(inputs, [0, -1, 1], motions)
+        values[focal] = model.photometric(inputs, [disp], src)
         if focal is not None:
             normalised = disp_to_depth(disp, model.min_depth,
                                        model.max_depth).depth
@@ -330,11 +331,11 @@ def test_focal_normalised_depth_reaches_the_depth_consistency_cap(monkeypatch):
     cam2img = inputs['cam2img'][:, :, 0]
     assert (cam2img[0, :, 0, 0] / 80.0 < 0.9).all()
     disp = torch.zeros(1, 3, 1, 64, 64)
-    monkeypatch.setattr(model, '_predict_disp',
+    monkeypatch.setattr(model, 'forward_depth',
                         lambda *args: dict(disp=[disp], bev=None))
     assert model.loss(inputs, samples)['loss_depth_cons'] == 0
     # the same metric depths, uncapped: the cameras overlap and disagree
-    metric = model._to_depth(disp, cam2img)
+    metric = model.to_depth(disp, cam2img)
     top = metric.amax((2, 3, 4))[0]
     assert top.tolist() == pytest.approx([19.2, 28.8, 19.2])
     uncapped = model.depth_cons_loss(

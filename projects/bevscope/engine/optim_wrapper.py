@@ -29,8 +29,8 @@ class BEVScopeAmpOptimWrapper(AmpOptimWrapper):
 
     ``BEVScope`` answers a non-finite loss with zero losses that are not
     connected to any parameter (the update is skipped, see
-    ``BEVScope._guard_finite``). Plain ``OptimWrapper`` then steps over
-    parameters without gradient, which changes nothing; but
+    ``models.losses.utils.guard_finite``). Plain ``OptimWrapper`` then steps
+    over parameters without gradient, which changes nothing; but
     ``torch.cuda.amp.GradScaler`` asserts ("No inf checks were recorded for
     this optimizer") when no gradient was unscaled. This wrapper leaves out
     the scaler's step and update when no parameter has a gradient: the

@@ -68,10 +68,10 @@ def bev_attention_shares(model: nn.Module, inputs: dict,
                          data_samples: list) -> Dict[str, float]:
     """Attention that image tokens give BEV tokens, per scale and layer.
 
-    Runs ``model._forward`` once without gradient and in eval mode (no
-    dropout; BatchNorm neither uses nor updates batch statistics), takes the
-    input tokens of every ScopeHead fusion layer and recomputes its
-    attention with an explicit softmax (:meth:`FusionLayer.
+    Runs ``model(..., mode='tensor')`` once without gradient and in eval
+    mode (no dropout; BatchNorm neither uses nor updates batch statistics),
+    takes the input tokens of every ScopeHead fusion layer and recomputes
+    its attention with an explicit softmax (:meth:`FusionLayer.
     attention_weights`); the normal forward is untouched. Uniform attention
     would give ``num_bev / (num_img + num_bev)``.
 
@@ -94,7 +94,7 @@ def bev_attention_shares(model: nn.Module, inputs: dict,
                     scale, j): tokens.__setitem__(key, args[0])))
     try:
         with torch.no_grad(), eval_mode(model):
-            model._forward(inputs, data_samples)
+            model(inputs, data_samples, mode='tensor')
             shares = {}
             for (scale, j), x in tokens.items():
                 fusion = model.depth_head.fusions[scale]

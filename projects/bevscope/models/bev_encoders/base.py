@@ -211,3 +211,44 @@ class BaseBEVEncoder(BaseModule, metaclass=ABCMeta):
             ``state`` (B, state_channels, Hb, Wb) to hand to a later frame
             as its ``history``, or None.
         """
+
+
+def check_encoder_inputs(encoder: nn.Module, neck: Optional[nn.Module],
+                         stage_channels: Sequence[int]) -> None:
+    """Raise unless the image features are what the encoder takes.
+
+    Args:
+        encoder (nn.Module): The model's BEV encoder; must be a
+            :class:`BaseBEVEncoder`.
+        neck (nn.Module, optional): The image neck (it must state
+            ``num_outs`` and ``out_channels``, as mmdet.FPN); None feeds
+            the backbone stages themselves.
+        stage_channels (Sequence[int]): Channels of the backbone stages.
+
+    Raises:
+        TypeError: For an encoder or a neck outside the contract.
+        ValueError: Naming the levels or channels that disagree.
+    """
+    if not isinstance(encoder, BaseBEVEncoder):
+        raise TypeError(f'BEVScope: bev_encoder must be a BaseBEVEncoder '
+                        f'(the contract of models/bev_encoders/base.py), '
+                        f'got {type(encoder).__name__}')
+    name = type(encoder).__name__
+    if neck is None:
+        given, what = list(stage_channels), 'the backbone stages'
+    else:
+        num = getattr(neck, 'num_outs', None)
+        channels = getattr(neck, 'out_channels', None)
+        if num is None or channels is None:
+            raise TypeError(f'BEVScope: img_neck '
+                            f'{type(neck).__name__} must state num_outs '
+                            f'and out_channels (as mmdet.FPN)')
+        given, what = [channels] * num, 'img_neck'
+    if len(given) != encoder.num_levels:
+        raise ValueError(f'BEVScope: {what} give {len(given)} feature '
+                         f'levels (img_neck.num_outs), {name} takes '
+                         f'num_levels={encoder.num_levels}')
+    if any(c != encoder.in_channels for c in given):
+        raise ValueError(f'BEVScope: {what} give {given} channels '
+                         f'(img_neck.out_channels), {name} takes '
+                         f'in_channels={encoder.in_channels}')

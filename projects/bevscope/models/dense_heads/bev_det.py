@@ -17,12 +17,20 @@ Joint detection (docs/design.md "BEV encoders") reuses mmdet3d's ``CenterHead``
   classes of the dataset.
 - :func:`det_loss_terms`: the head's ``task{i}.loss_x`` terms become
   ``loss_det_x`` (summed over the tasks) times a weight.
+
+:func:`build_det_modules`, :func:`det_losses`, :func:`set_box_type` and
+:func:`init_heatmap_prior` are what the detector calls.
 """
 import copy
 import math
-from typing import Dict, List, Sequence, Tuple
+from typing import Dict, List, Optional, Sequence, Tuple
 
 import torch
+from mmdet3d.registry import MODELS
+from mmdet3d.structures import LiDARInstance3DBoxes
+from mmdet3d.structures.det3d_data_sample import SampleList
+from mmdet3d.utils import OptConfigType
+from mmengine.structures import InstanceData
 from torch import Tensor, nn
 
 # Keys of each CenterHead sub-config that describe the grid. ``xy`` compares
@@ -258,7 +266,125 @@ def det_loss_terms(losses: Dict[str, Tensor],
     return {k: v * weight for k, v in out.items()}
 
 
+def build_det_modules(
+    det_head: OptConfigType, det_neck: OptConfigType,
+    bev_encoder: Optional[nn.Module], train_depth: bool,
+    dataset_classes: Sequence[str]
+) -> Tuple[Optional[nn.Module], Optional[nn.Module]]:
+    """Build the detection head (and neck) on the encoder's BEV grid.
+
+    The neck is built before the head (its output gives the head's grid).
+
+    Args:
+        det_head (dict, optional): The head config (:func:`fit_det_head`).
+        det_neck (dict, optional): A neck between the BEV and the head.
+        bev_encoder (nn.Module, optional): The BEV encoder
+            (``out_channels``, ``bev_shape``, ``pc_range``).
+        train_depth (bool): Whether the depth losses are trained (False
+            needs a head).
+        dataset_classes (Sequence[str]): Classes the dataset knows.
+
+    Returns:
+        tuple: ``(head, neck)``, either None where not configured.
+    """
+    if det_head is None:
+        if det_neck is not None:
+            raise ValueError('BEVScope: det_neck feeds a det_head; none '
+                             'is given')
+        if not train_depth:
+            raise ValueError('BEVScope: train_depth=False leaves nothing '
+                             'to train without a det_head')
+        return None, None
+    if bev_encoder is None:
+        raise ValueError('BEVScope: det_head reads the BEV feature; it '
+                         'needs a bev_encoder')
+    check_det_classes(det_head, dataset_classes)
+    channels, grid = bev_encoder.out_channels, bev_encoder.bev_shape
+    neck = None
+    if det_neck is not None:
+        neck = MODELS.build(det_neck)
+        channels, grid = det_neck_grid(neck, channels, grid)
+    head = MODELS.build(
+        fit_det_head(det_head, channels, grid, bev_encoder.pc_range))
+    return head, neck
+
+
+def det_feats(neck: Optional[nn.Module], bev: Tensor) -> List[Tensor]:
+    """The detection head's input: ``[bev]`` or the neck's output.
+
+    Args:
+        neck (nn.Module, optional): The neck between BEV and head.
+        bev (Tensor): (B, C, Hb, Wb) BEV feature.
+
+    Returns:
+        list[Tensor]: One map, (B, C', Hd, Wd).
+    """
+    return [bev] if neck is None else list(neck([bev]))
+
+
+def det_losses(head: nn.Module,
+               neck: Optional[nn.Module],
+               bev: Tensor,
+               data_samples: SampleList,
+               weight: float = 1.0) -> Dict[str, Tensor]:
+    """``loss_det_*`` of the boxes in ``gt_instances_3d``.
+
+    Args:
+        head (nn.Module): The detection head.
+        neck (nn.Module, optional): The neck between BEV and head.
+        bev (Tensor): (B, C, Hb, Wb) BEV feature.
+        data_samples (list[Det3DDataSample]): With ``gt_instances_3d``
+            (``bboxes_3d`` LiDAR boxes with velocity, ``labels_3d``).
+        weight (float): Factor of every term. Defaults to 1.0.
+
+    Returns:
+        dict[str, Tensor]: ``loss_det_heatmap``, ``loss_det_bbox`` (for
+        CenterHead), times ``weight``.
+    """
+    for ds in data_samples:
+        gt = ds.get('gt_instances_3d', InstanceData())
+        if 'bboxes_3d' not in gt or 'labels_3d' not in gt:
+            raise ValueError(
+                f'BEVScope: sample {ds.metainfo.get("token")} has no '
+                f'gt_instances_3d boxes for the det_head; put '
+                f'LoadAnnotations3D in the train pipeline')
+    return det_loss_terms(
+        head.loss(det_feats(neck, bev), data_samples), weight)
+
+
+def set_box_type(data_samples: SampleList) -> None:
+    """Give samples without a ``box_type_3d`` the LiDAR boxes' type (the
+    head's ``predict`` reads it)."""
+    for ds in data_samples:
+        if 'box_type_3d' not in ds.metainfo:
+            ds.set_metainfo(dict(box_type_3d=LiDARInstance3DBoxes))
+
+
+def init_heatmap_prior(det_head: nn.Module) -> None:
+    """Set the focal-loss prior of every heatmap branch of a head.
+
+    mmengine initialises a module's children that have ``init_weights``;
+    mmdet3d 1.4's ``CenterHead`` keeps its ``SeparateHead`` s in a torch
+    ``nn.ModuleList``, which has none, so ``SeparateHead.init_weights``
+    never runs (mmdetection3d issue #1554) and the heatmap logits start at
+    p = 0.5 everywhere. Only the prior of CenterNet is applied here: the
+    last heatmap layer's bias set to ``init_bias`` (-2.19, p = 0.1), not
+    the Kaiming fan-out init ``SeparateHead`` would also apply, which gives
+    its 1-2 channel output layers logits of std ~6 (the untrained heatmap
+    loss: docs/detection.md).
+
+    Args:
+        det_head (nn.Module): A head whose branches have ``heatmap`` (an
+            ``nn.Sequential``) and ``init_bias``.
+    """
+    for module in det_head.modules():
+        heatmap = getattr(module, 'heatmap', None)
+        if isinstance(heatmap, nn.Sequential) and hasattr(module, 'init_bias'):
+            nn.init.constant_(heatmap[-1].bias, module.init_bias)
+
+
 __all__ = [
     'bev_grid', 'fit_det_head', 'det_neck_grid', 'det_class_names',
-    'check_det_classes', 'det_loss_terms'
+    'check_det_classes', 'det_loss_terms', 'build_det_modules', 'det_feats',
+    'det_losses', 'set_box_type', 'init_heatmap_prior'
 ]
