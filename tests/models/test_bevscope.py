@@ -305,7 +305,7 @@ def test_non_finite_loss_skips_the_update(monkeypatch):
     monkeypatch.setattr(model.smooth_loss, 'forward',
                         lambda disp, img: disp.sum() * float('nan'))
     warnings = []
-    monkeypatch.setattr('projects.bevscope.models.bevscope.print_log',
+    monkeypatch.setattr('projects.bevscope.models.losses.utils.print_log',
                         lambda msg, **kwargs: warnings.append(msg))
     losses = model.loss(inputs, samples)
     assert warnings and 'loss_smooth' in warnings[0]
