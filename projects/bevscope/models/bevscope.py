@@ -32,6 +32,8 @@ from .geometry import depth_to_disp, inverse, no_autocast
 from .history_cache import HistoryCache
 from .losses.utils import guard_finite
 from .resnet_stem import resnet_channels, resnet_features
+from .scope_head import fit_depth_head
+from .strict_loading import check_architecture
 from .view_synthesis import (check_options, check_photometric_loss, depth_cap,
                              depth_consistency, ego_motion, photo_sources,
                              photometric_terms, pose_consistency, smoothness,
@@ -221,34 +223,25 @@ class BEVScope(Base3DDetector):
         if img_neck is not None:
             self.img_neck = MODELS.build(
                 dict(dict(in_channels=stage_channels), **img_neck))
-        self.bev_encoder = None
-        head = dict(
-            in_channels=[stem_channels] + stage_channels,
-            num_cams=len(self.cam_names),
-            use_bev=bev_encoder is not None)
+        disp_init = None
         if init_depth is not None:
             if not min_depth < init_depth < max_depth:
                 raise ValueError(f'BEVScope: init_depth={init_depth} must lie '
                                  f'in ({min_depth}, {max_depth})')
-            head['disp_init'] = float(
+            disp_init = float(
                 depth_to_disp(torch.tensor(init_depth), min_depth, max_depth))
+        self.bev_encoder = None
         if bev_encoder is not None:
             self.bev_encoder = MODELS.build(bev_encoder)
             check_encoder_inputs(self.bev_encoder, self.img_neck,
                                  stage_channels)
-            head.update(
-                bev_channels=self.bev_encoder.out_channels,
-                bev_shape=self.bev_encoder.bev_shape,
-                bev_range=self.bev_encoder.pc_range)
         elif zero_bev or swap_bev:
             control = 'zero_bev' if zero_bev else 'swap_bev'
             raise ValueError(f'BEVScope: {control}=True replaces the BEV of '
                              f'a bev_encoder; none is given')
-        if depth_head.get('use_bev', head['use_bev']) != head['use_bev']:
-            raise ValueError('BEVScope: depth_head.use_bev must match whether '
-                             'a bev_encoder is given (set bev_encoder=None '
-                             'for camera-only fusion)')
-        self.depth_head = MODELS.build(dict(head, **depth_head))
+        self.depth_head = MODELS.build(
+            fit_depth_head(depth_head, [stem_channels] + stage_channels,
+                           len(self.cam_names), self.bev_encoder, disp_init))
         self.pose_net = MODELS.build(pose_net)
         if motion_source == 'ego_pose':  # no gradient: frozen (and DDP-safe)
             self.pose_net.requires_grad_(False)
@@ -726,29 +719,9 @@ class BEVScope(Base3DDetector):
                               **kwargs) -> None:
         """Refuse a checkpoint of another architecture with a clear error.
 
-        mmengine loads checkpoints non-strictly and only warns; a BEVScope
-        checkpoint with other sizes, or one without the BEV encoder, would
-        then silently leave parts random. Any missing, unexpected or
-        mis-shaped parameter of this model raises instead.
+        mmengine loads checkpoints non-strictly and only warns, which would
+        leave parts random; any missing, unexpected or mis-shaped tensor of
+        this model raises instead (:func:`check_architecture`).
         """
-        own = {prefix + k: v for k, v in self.state_dict().items()}
-        given = {k for k in state_dict if k.startswith(prefix)}
-        missing = sorted(set(own) - given)
-        unexpected = sorted(given - set(own))
-        shapes = [
-            f'{k}: checkpoint {tuple(state_dict[k].shape)} vs model '
-            f'{tuple(v.shape)}' for k, v in own.items()
-            if k in state_dict and state_dict[k].shape != v.shape
-        ]
-        if missing or unexpected or shapes:
-
-            def modules(keys):
-                return sorted({k[len(prefix):].split('.')[0] for k in keys})
-
-            raise RuntimeError(
-                'BEVScope: the checkpoint is from another architecture: '
-                f'{len(missing)} missing keys (in {modules(missing)}, e.g. '
-                f'{missing[:3]}), {len(unexpected)} unexpected keys (in '
-                f'{modules(unexpected)}, e.g. {unexpected[:3]}), '
-                f'{len(shapes)} shape mismatches {shapes[:3]}')
+        check_architecture(self.state_dict(), state_dict, prefix)
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)

@@ -475,3 +475,49 @@ class ScopeHead(BaseModule):
         feats = self.fuse(img_feats, bev_feat, lidar2img)
         disps = self.decode([f.flatten(0, 1) for f in feats])
         return dict(disp=[d.view(b, n, *d.shape[1:]) for d in disps])
+
+
+def fit_depth_head(cfg: dict,
+                   in_channels: Sequence[int],
+                   num_cams: int,
+                   bev_encoder: Optional[nn.Module] = None,
+                   disp_init: Optional[float] = None) -> dict:
+    """A ScopeHead config with what the model's other parts state.
+
+    The channels come from the backbone, the camera count from the
+    model's cameras and the BEV's channels, shape and extent from the
+    encoder, so a config never states one of them twice.
+
+    Args:
+        cfg (dict): The ``depth_head`` config.
+        in_channels (Sequence[int]): The image features' channels, finest
+            (the stem's) first.
+        num_cams (int): The model's camera count.
+        bev_encoder (nn.Module, optional): The BEV encoder
+            (``out_channels``, ``bev_shape``, ``pc_range``); None gives
+            camera-only fusion. Defaults to None.
+        disp_init (float, optional): The untrained disparity. Defaults to
+            None (ScopeHead's).
+
+    Returns:
+        dict: The config to build.
+
+    Raises:
+        ValueError: Where ``cfg`` sets ``use_bev`` against the encoder.
+    """
+    head = dict(
+        in_channels=list(in_channels),
+        num_cams=num_cams,
+        use_bev=bev_encoder is not None)
+    if disp_init is not None:
+        head['disp_init'] = disp_init
+    if bev_encoder is not None:
+        head.update(
+            bev_channels=bev_encoder.out_channels,
+            bev_shape=bev_encoder.bev_shape,
+            bev_range=bev_encoder.pc_range)
+    if cfg.get('use_bev', head['use_bev']) != head['use_bev']:
+        raise ValueError('BEVScope: depth_head.use_bev must match whether '
+                         'a bev_encoder is given (set bev_encoder=None '
+                         'for camera-only fusion)')
+    return dict(head, **cfg)
