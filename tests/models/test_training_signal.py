@@ -94,8 +94,8 @@ def world_batch(cfg, infos, index=0, seed=0):
 def as_disp(model, depth, cam2img):
     """The sigmoid disparity of metric ``depth`` (clamped to the range)."""
     if model.focal_scale is not None:
-        depth = depth / (cam2img[..., 0, 0] / model.focal_scale)[..., None,
-                                                                 None, None]
+        focal = cam2img[..., 0, 0] / model.focal_scale  # fx / focal_scale
+        depth = depth / focal[..., None, None, None]
     depth = depth.clamp(model.min_depth, model.max_depth)
     return depth_to_disp(depth, model.min_depth, model.max_depth)
 
