@@ -53,7 +53,7 @@ def test_the_command_line(tiny_study, monkeypatch):
     # a failed run: the table of the others is still written, then the
     # tool ends with an error naming the failed runs
     tool = tiny.load_tool('study')
-    monkeypatch.setattr(tool, 'run_study', lambda *args: ['bev seed 1'])
+    monkeypatch.setattr(tool, 'run_study', lambda *args, **kw: ['bev seed 1'])
     (work_dir / 'tiny.md').unlink()
     with pytest.raises(SystemExit) as exit_:
         tool.main([str(study), '--work-dir', str(work_dir)])

@@ -99,6 +99,17 @@ def parse_args(argv=None) -> argparse.Namespace:
         help='overrides for every run, after the study\'s own (e.g. a '
         'data_root); part of each run\'s settings')
     parser.add_argument(
+        '--seeds',
+        nargs='+',
+        type=int,
+        help='train only these of the study\'s seeds (e.g. one seed on '
+        'each machine); the table shows every finished run')
+    parser.add_argument(
+        '--runs',
+        nargs='+',
+        metavar='NAME',
+        help='train only the runs of these names')
+    parser.add_argument(
         '--report-only',
         action='store_true',
         help='rebuild the table from the finished runs\' JSONs and print '
@@ -171,7 +182,14 @@ def main(argv=None) -> None:
             mem=args.mem,
             extra=args.slurm_extra)
         failed = [] if args.report_only else run_study(
-            study, args.jobs, args.threads, reuse_root, args.launcher, slurm)
+            study,
+            args.jobs,
+            args.threads,
+            reuse_root,
+            args.launcher,
+            slurm,
+            seeds=args.seeds,
+            runs=args.runs)
         if failed:  # the table still shows the runs that finished
             finished = any(load_result(spec) for spec in study['specs'])
             if finished:

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from projects.bevscope.studies import StudyError, load_result, load_study
+from projects.bevscope.studies import (StudyError, load_result, load_study,
+                                       select_specs)
 from projects.bevscope.studies.spec import dump_json, run_settings
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -87,3 +88,32 @@ def test_a_result_of_other_settings_is_refused(tmp_path):
     assert '\n' not in message and spec['result'] in message
     assert 'train_cfg.max_epochs: 1 -> 2' in message
     assert 'randomness.seed' not in message  # only what differs
+
+
+def test_chosen_seeds_and_runs(tmp_path):
+    """``select_specs`` (``tools/study.py --seeds/--runs``) keeps exactly
+    the chosen seeds and runs, in the study's seed-major order, and
+    refuses a seed or run the study does not have, naming it."""
+    path = tmp_path / 'two.py'
+    path.write_text("title = 'x'\nseeds = [0, 1, 2]\n"
+                    f"runs = [dict(name='a', config={str(CONFIG)!r}),\n"
+                    f"        dict(name='b', config={str(CONFIG)!r})]\n")
+    study = load_study(str(path))
+
+    def chosen(**kw):
+        return [(s['run'], s['seed']) for s in select_specs(study, **kw)]
+
+    assert chosen() == [('a', 0), ('b', 0), ('a', 1), ('b', 1), ('a', 2),
+                        ('b', 2)]
+    assert chosen(seeds=[2]) == [('a', 2), ('b', 2)]
+    assert chosen(seeds=[2, 0]) == [('a', 0), ('b', 0), ('a', 2), ('b', 2)]
+    assert chosen(runs=['b']) == [('b', 0), ('b', 1), ('b', 2)]
+    assert chosen(seeds=[1], runs=['a']) == [('a', 1)]
+    with pytest.raises(
+            StudyError, match=r"no seed 3 in the study \(seeds: "
+            r"\[0, 1, 2\]\)"):
+        select_specs(study, seeds=[0, 3])
+    with pytest.raises(StudyError, match="no run 'c' in the study"):
+        select_specs(study, runs=['c'])
+    with pytest.raises(StudyError, match='no run chosen'):
+        select_specs(study, runs=[])

@@ -13,7 +13,7 @@ from .report import (build_curves_report, build_report, collect, judge_claim,
 from .runner import (LAUNCHERS, SLURM_DEFAULTS, reuse_result, run_command,
                      run_config, run_one, run_study)
 from .spec import (StudyError, load_result, load_study, run_settings, same_run,
-                   slug)
+                   select_specs, slug)
 from .stats import (format_cell, format_diffs, judge, judge_paired, paired,
                     parse_key, summarize)
 
@@ -22,6 +22,6 @@ __all__ = [
     'build_report', 'collect', 'format_cell', 'format_diffs', 'judge',
     'judge_claim', 'judge_paired', 'load_result', 'load_study', 'paired',
     'parse_key', 'reuse_result', 'run_command', 'run_config', 'run_one',
-    'run_settings', 'run_study', 'same_run', 'slug', 'summarize',
-    'write_report'
+    'run_settings', 'run_study', 'same_run', 'select_specs', 'slug',
+    'summarize', 'write_report'
 ]

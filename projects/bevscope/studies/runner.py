@@ -30,7 +30,7 @@ from mmengine.runner import Runner
 from ..utils import ConfigError, DataError, check_info_files, runner_config
 from ..visualization.curves import read_val_records
 from .spec import (StudyError, check_settings, dump_json, load_result,
-                   run_settings, same_run, slug)
+                   run_settings, same_run, select_specs, slug)
 from .stats import PREFIX, parse_key
 
 #: The repository root (the folder holding ``projects/``): a run's process
@@ -361,8 +361,11 @@ def run_study(study: dict,
               threads: int = 1,
               reuse_root: Optional[str] = None,
               launcher: str = 'local',
-              slurm: Optional[Dict[str, Any]] = None) -> List[str]:
-    """Train and evaluate every run of the study that has not finished.
+              slurm: Optional[Dict[str, Any]] = None,
+              seeds: Optional[Sequence[int]] = None,
+              runs: Optional[Sequence[str]] = None) -> List[str]:
+    """Train and evaluate every run of the study that has not finished
+    (of the chosen seeds and runs).
 
     Args:
         study (dict): The output of :func:`load_study`.
@@ -381,6 +384,10 @@ def run_study(study: dict,
             (minutes), ``mem`` (GB), ``extra`` (further ``#SBATCH``
             options, name -> value); see :data:`SLURM_DEFAULTS`. Defaults
             to None (those defaults).
+        seeds (Sequence[int], optional): Train only these seeds of the
+            study (:func:`select_specs`). Defaults to None (every seed).
+        runs (Sequence[str], optional): Train only the runs of these names.
+            Defaults to None (every run).
 
     Returns:
         list[str]: ``run seed N`` of the runs that failed (their logs are
@@ -389,12 +396,12 @@ def run_study(study: dict,
     Raises:
         StudyError: A finished or started run was made with other settings,
             an override names no entry of its config, or submitit is
-            missing.
+            missing; a chosen seed or run the study does not have.
     """
     if launcher not in LAUNCHERS:
         raise StudyError(f'launcher must be one of {LAUNCHERS}, got '
                          f'{launcher!r}')
-    specs = study['specs']
+    specs = select_specs(study, seeds, runs)
     todo = []
     reused = 0
     for spec in specs:
@@ -416,9 +423,11 @@ def run_study(study: dict,
     total = len(specs)
     how = (f'{jobs} at a time'
            if launcher == 'local' else f'a {launcher} job each')
+    chosen = '' if total == len(study['specs']) else (
+        f' of {len(study["specs"])} (the chosen seeds and runs)')
     print(
-        f'[study] {study["name"]}: {total} runs ({len(study["runs"])} '
-        f'configs x {len(study["seeds"])} seeds), '
+        f'[study] {study["name"]}: {total} runs{chosen} '
+        f'({len(study["runs"])} configs x {len(study["seeds"])} seeds), '
         f'{total - len(todo) - reused} already finished, {reused} reused '
         f'from other studies; {len(todo)} to run, '
         f'{how}, {threads} thread(s) each',

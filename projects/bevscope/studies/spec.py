@@ -12,7 +12,7 @@ import json
 import os
 import os.path as osp
 import re
-from typing import Any, Dict, Optional
+from typing import Any, Dict, List, Optional, Sequence
 
 from mmengine.config import Config
 
@@ -40,6 +40,46 @@ def slug(name: str) -> str:
     """A file-name-safe form of a run name (``'bev again'`` ->
     ``'bev_again'``), as its work dir and result file are named."""
     return re.sub(r'[^A-Za-z0-9.+-]+', '_', name).strip('_')
+
+
+def select_specs(study: dict,
+                 seeds: Optional[Sequence[int]] = None,
+                 runs: Optional[Sequence[str]] = None) -> List[dict]:
+    """The specs of some seeds and runs of a study, in the study's order.
+
+    ``tools/study.py --seeds 2 --runs camera-only`` trains only those; the
+    table still shows every finished run of the study.
+
+    Args:
+        study (dict): The output of :func:`load_study`.
+        seeds (Sequence[int], optional): Seeds of the study to keep.
+            Defaults to None (every seed).
+        runs (Sequence[str], optional): Run names of the study to keep.
+            Defaults to None (every run).
+
+    Returns:
+        list[dict]: The kept entries of ``study['specs']``.
+
+    Raises:
+        StudyError: A seed or run name the study does not have (or an
+            empty selection).
+    """
+    names = [run['name'] for run in study['runs']]
+    for kind, chosen, known in (('seed', seeds, study['seeds']), ('run', runs,
+                                                                  names)):
+        if chosen is None:
+            continue
+        if not chosen:
+            raise StudyError(f'{study["path"]}: no {kind} chosen')
+        unknown = [c for c in chosen if c not in known]
+        if unknown:
+            raise StudyError(f'{study["path"]}: no {kind} {unknown[0]!r} in '
+                             f'the study ({kind}s: {known})')
+    return [
+        spec for spec in study['specs']
+        if (seeds is None or spec['seed'] in seeds) and (
+            runs is None or spec['run'] in runs)
+    ]
 
 
 def load_study(path: str,
