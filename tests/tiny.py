@@ -5,8 +5,11 @@ the folder of the root ``conftest.py``). Everything here is a function or a
 constant that the caller copies, so no test changes another's settings;
 ``window_ssim`` is the explicit-window SSIM that the SSIM tests and the CPU
 kernel's tests compare against; :func:`build` builds a model seeded;
-:func:`load_tool` imports a script of ``tools/`` (for its ``main``).
+:func:`load_tool` imports a script of ``tools/`` (for its ``main``);
+:func:`plugin_imports` reads which plugin folders a module imports (the
+package-layer tests).
 """
+import ast
 import copy
 import importlib.util
 from pathlib import Path
@@ -16,6 +19,7 @@ import torch.nn.functional as F
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / 'configs'
+PACKAGE = ROOT / 'projects' / 'bevscope'
 #: ResNet-18 layout at 1/8 of the channels.
 RESNET = dict(type='mmdet.ResNet', depth=18, base_channels=8, norm_eval=False)
 #: The BEV of the tiny rigs: 40 m x 40 m around the ego car.
@@ -93,6 +97,29 @@ def load_tool(name: str):
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+def plugin_imports(path: Path):
+    """The plugin folders (``utils``, ``studies``, ...) a module of
+    :data:`PACKAGE` imports, from its relative and ``projects.bevscope``
+    imports."""
+    own = path.relative_to(PACKAGE).parts[:-1]
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.level:
+            base = own[:len(own) - node.level + 1]
+            parts = base + tuple((node.module or '').split('.'))
+            names = [a.name for a in node.names] if not node.module else []
+            for name in names or [None]:
+                full = [p for p in parts + (name, ) if p]
+                if full:
+                    yield full[0]
+        elif isinstance(node, (ast.Import, ast.ImportFrom)):
+            modules = [a.name for a in node.names] if isinstance(
+                node, ast.Import) else [node.module]
+            for module in modules:
+                parts = module.split('.')
+                if parts[:2] == ['projects', 'bevscope'] and len(parts) > 2:
+                    yield parts[2]
 
 
 def depth_head(**kwargs) -> dict:

@@ -1,33 +1,9 @@
 """The study package sits on top of the plugin: it imports the plugin's
 lower folders only, and nothing else in the plugin imports it."""
-import ast
-from pathlib import Path
+from tiny import PACKAGE, plugin_imports
 
-PACKAGE = Path(__file__).resolve().parents[2] / 'projects' / 'bevscope'
 #: What ``studies/`` may import of the plugin: its own modules and these.
 BELOW = {'utils', 'visualization', 'evaluation'}
-
-
-def plugin_imports(path: Path):
-    """The plugin folders (``utils``, ``studies``, ...) a module imports,
-    from its relative and ``projects.bevscope`` imports."""
-    own = path.relative_to(PACKAGE).parts[:-1]
-    for node in ast.walk(ast.parse(path.read_text())):
-        if isinstance(node, ast.ImportFrom) and node.level:
-            base = own[:len(own) - node.level + 1]
-            parts = base + tuple((node.module or '').split('.'))
-            names = [a.name for a in node.names] if not node.module else []
-            for name in names or [None]:
-                full = [p for p in parts + (name, ) if p]
-                if full:
-                    yield full[0]
-        elif isinstance(node, (ast.Import, ast.ImportFrom)):
-            modules = [a.name for a in node.names] if isinstance(
-                node, ast.Import) else [node.module]
-            for module in modules:
-                parts = module.split('.')
-                if parts[:2] == ['projects', 'bevscope'] and len(parts) > 2:
-                    yield parts[2]
 
 
 def test_the_pattern_reads_imports():
