@@ -5,7 +5,7 @@
 
 Loads the checkpoint of a joint (``det_head``) config and, on the first
 ``--samples`` samples of its test split, times ``predict`` twice in
-interleaved rounds (``tools/benchmark.py``'s ``timed_pair``): with the
+interleaved rounds (``projects.bevscope.benchmarks.timed_pair``): with the
 detection head (decoding and NMS included) and with the head switched off
 on the same model, weights and batch (depth only). It prints the medians,
 their ratio, and how many candidates per sample reach the head's NMS
@@ -19,11 +19,9 @@ import os.path as osp
 import statistics
 import sys
 
-TOOLS = osp.dirname(osp.abspath(__file__))
-ROOT = osp.dirname(TOOLS)
-for path in (ROOT, TOOLS):  # the package; tools/benchmark.py
-    if path not in sys.path:
-        sys.path.insert(0, path)
+ROOT = osp.dirname(osp.dirname(osp.abspath(__file__)))
+if ROOT not in sys.path:
+    sys.path.insert(0, ROOT)
 
 # isort: off
 import projects.bevscope  # noqa: E402,F401 (first: its warning filters)
@@ -33,6 +31,7 @@ from mmengine.dataset import pseudo_collate  # noqa: E402
 from mmengine.registry import init_default_scope  # noqa: E402
 from mmengine.runner import load_checkpoint  # noqa: E402
 
+from projects.bevscope.benchmarks import timed_pair  # noqa: E402
 from projects.bevscope.utils import load_config  # noqa: E402
 # isort: on
 
@@ -80,7 +79,6 @@ def main(argv=None) -> None:
     init_default_scope(cfg.get('default_scope', 'mmdet3d'))
     if cfg.model.get('det_head') is None:
         sys.exit(f'det_cost: {args.config} has no det_head')
-    from benchmark import timed_pair
     model = MODELS.build(cfg.model)
     load_checkpoint(model, args.checkpoint, map_location='cpu')
     model.eval()
