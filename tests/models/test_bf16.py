@@ -133,3 +133,33 @@ def test_depth_losses_ignore_autocast():
         assert cast[key].dtype == torch.float32
         assert torch.equal(cast[key], plain[key]), key
         assert torch.equal(from_bf16[key], ref[key]), key
+
+
+def test_the_wrapper_warns_where_bf16_would_be_emulated(monkeypatch, capsys):
+    """Named directly (a study's ``optim_wrapper.type``), the bf16 wrapper
+    says in one line when this CPU lacks native bf16, and is silent where
+    it has it."""
+    from mmengine.logging import MMLogger
+
+    import projects.bevscope.engine.optim_wrapper as module
+    model = torch.nn.Linear(2, 2)
+    cfg = dict(type='CPUBF16OptimWrapper', optimizer=dict(type='SGD', lr=1))
+    MMLogger.get_instance('bf16_warning', log_level='INFO')
+    for native, flags in ((False, 'fpu avx2'), (True, 'fpu avx512_bf16')):
+        monkeypatch.setattr(
+            module,
+            'cpu_bf16_support',
+            lambda flags=flags: cpu_bf16_support(f'flags\t: {flags}\n'))
+        capsys.readouterr()
+        build_optim_wrapper(model, cfg)
+        lines = [
+            line for line in capsys.readouterr().out.splitlines()
+            if 'CPUBF16OptimWrapper' in line
+        ]
+        if native:
+            assert lines == []
+        else:
+            assert len(lines) == 1, lines
+            assert ('no native bf16 on this CPU (none of avx512_bf16, '
+                    'amx_bf16 in /proc/cpuinfo)') in lines[0]
+            assert 'tools/train.py --amp' in lines[0]

@@ -143,14 +143,12 @@ def test_finished_runs_are_not_run_again(tiny_study):
     for chosen in (dict(seeds=[0]), dict(runs=['camera-only']),
                    dict(seeds=[0, 1], runs=['camera-only'])):
         printed = study_configs.run_study(study, study_file.parent, **chosen)
-        n = 4 // len(chosen)
         assert printed.startswith(
-            f'[study] tiny: {n} runs of 4 (the chosen seeds and runs) '
-            f'(2 configs x 2 seeds), {n} already finished, 0 reused from '
-            'other studies; 0 to run'), printed
+            '[study] tiny: 2 runs of 4 (the chosen seeds and runs) (2 '
+            'configs x 2 seeds), 2 already finished, 0 reused from other '
+            'studies; 0 to run'), printed
         assert not (work_dir / 'results' / 'bev_seed1.json').exists()
-    printed = study_configs.run_study(study, study_file.parent, seeds=[1])
-    assert printed.startswith('[study] tiny: 2 runs of 4 (the chosen')
+    printed = study_configs.run_study(study, study_file.parent)
     assert '3 already finished, 0 reused from other studies; 1 to run' in (
         printed)
     assert 'run 4 of 4: bev seed 1' in printed

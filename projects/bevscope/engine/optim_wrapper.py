@@ -1,12 +1,14 @@
 """Mixed-precision optimizer wrappers: CUDA (float16 with a loss scaler,
 tolerating a skipped update) and CPU (bfloat16 autocast where the CPU has
 native bf16 instructions)."""
+import logging
 import platform
 from contextlib import contextmanager
 from typing import Optional, Tuple
 
 import torch
 from mmdet3d.registry import OPTIM_WRAPPERS
+from mmengine.logging import print_log
 from mmengine.optim import AmpOptimWrapper, OptimWrapper
 from torch import nn
 
@@ -100,7 +102,23 @@ class CPUBF16OptimWrapper(OptimWrapper):
     weight and the other losses in float32 with autocast off
     (``BEVScope.loss``, ``geometry.no_autocast``). Arguments as
     ``OptimWrapper``.
+
+    Built on a CPU without native bf16 (a study or config naming this
+    wrapper directly, where ``--amp`` would have stayed in float32), it
+    warns in one line: emulated bf16 gives the same kind of numbers, many
+    times slower (a BEVFormer synthetic step ran ~7x slower than float32
+    on an AVX2-only AMD EPYC).
     """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        native, reason = cpu_bf16_support()
+        if not native:
+            print_log(
+                f'CPUBF16OptimWrapper: {reason}; it trains in bf16 anyway '
+                '(use tools/train.py --amp to fall back to float32)',
+                logger='current',
+                level=logging.WARNING)
 
     @contextmanager
     def optim_context(self, model: nn.Module):
