@@ -122,6 +122,27 @@ def plugin_imports(path: Path):
                     yield parts[2]
 
 
+def layer_violations(folder: str, below: set) -> list:
+    """How the plugin folder ``folder`` breaks "a top layer": each of its
+    modules imports only itself and ``below``, and no module outside it
+    imports it.
+
+    Returns:
+        list[str]: One line per offending module (empty when it holds).
+    """
+    found = []
+    for path in sorted((PACKAGE / folder).glob('*.py')):
+        above = set(plugin_imports(path)) - below - {folder}
+        if above:
+            found.append(f'{path.name} imports {sorted(above)}')
+    for path in sorted(PACKAGE.rglob('*.py')):
+        if path.relative_to(PACKAGE).parts[0] == folder:
+            continue
+        if folder in set(plugin_imports(path)):
+            found.append(f'{path.relative_to(PACKAGE)} imports {folder}')
+    return found
+
+
 def depth_head(**kwargs) -> dict:
     """ScopeHead with one transformer layer and a narrow decoder."""
     return dict(

@@ -1,6 +1,6 @@
 """The benchmarks sit on top of the plugin: they import its lower folders
 only, and nothing else in the plugin imports them."""
-from tiny import PACKAGE, plugin_imports
+from tiny import PACKAGE, layer_violations, plugin_imports
 
 #: What ``benchmarks/`` may import of the plugin: its own modules and these.
 BELOW = {'utils', 'synthetic', 'ops', 'models', 'engine'}
@@ -14,10 +14,4 @@ def test_the_pattern_reads_the_benchmarks_imports():
 
 
 def test_benchmarks_import_downward_only():
-    for path in sorted((PACKAGE / 'benchmarks').glob('*.py')):
-        above = set(plugin_imports(path)) - BELOW - {'benchmarks'}
-        assert not above, f'{path.name} imports {sorted(above)}'
-    for path in sorted(PACKAGE.rglob('*.py')):
-        if path.relative_to(PACKAGE).parts[0] == 'benchmarks':
-            continue
-        assert 'benchmarks' not in set(plugin_imports(path)), path
+    assert layer_violations('benchmarks', BELOW) == []

@@ -1,6 +1,6 @@
 """The study package sits on top of the plugin: it imports the plugin's
 lower folders only, and nothing else in the plugin imports it."""
-from tiny import PACKAGE, plugin_imports
+from tiny import PACKAGE, layer_violations, plugin_imports
 
 #: What ``studies/`` may import of the plugin: its own modules and these.
 BELOW = {'utils', 'visualization', 'evaluation'}
@@ -19,10 +19,4 @@ def test_the_pattern_reads_imports():
 
 
 def test_studies_import_downward_only():
-    for path in sorted((PACKAGE / 'studies').glob('*.py')):
-        above = set(plugin_imports(path)) - BELOW - {'studies'}
-        assert not above, f'{path.name} imports {sorted(above)}'
-    for path in sorted(PACKAGE.rglob('*.py')):
-        if path.relative_to(PACKAGE).parts[0] == 'studies':
-            continue
-        assert 'studies' not in set(plugin_imports(path)), path
+    assert layer_violations('studies', BELOW) == []
